@@ -1,0 +1,301 @@
+//! Rotor-speed inputs (DESIGN.md section 4): sampled arrays held constant over each step, or
+//! functions of time evaluated at every Runge-Kutta stage time.
+
+use crate::error::{Error, Result};
+use crate::vehicle::{Drive, Mixer};
+
+/// A source of rotor speeds `u_i >= 0` (rad/s) over a rollout.
+///
+/// `speed(i, step, t)` is asked at every stage of step `step` (`t` is the stage time); inputs
+/// given as samples ignore `t` and hold their row `step` over the step, inputs given as
+/// functions of time ignore `step`.
+pub trait RotorInput: Sync {
+    /// Number of rotors it drives.
+    fn n_rotors(&self) -> usize;
+    /// Speed of rotor `i` during step `step` at stage time `t`, rad/s.
+    fn speed(&self, i: usize, step: usize, t: f64) -> f64;
+    /// Time derivative of that speed, rad/s^2 (zero within a step for held samples).
+    fn speed_rate(&self, i: usize, step: usize, t: f64) -> f64;
+    /// How many steps it covers (`None`: any number).
+    fn steps(&self) -> Option<usize>;
+
+    /// Thrust, moment and rotor-speed sums through `mixer`; `with_rate` also sums `u_dot`.
+    #[inline(always)]
+    fn drive(&self, mixer: &Mixer, step: usize, t: f64, with_rate: bool) -> Drive {
+        if with_rate {
+            mixer.drive_with_rate(|i| self.speed(i, step, t), |i| self.speed_rate(i, step, t))
+        } else {
+            mixer.drive(|i| self.speed(i, step, t))
+        }
+    }
+}
+
+/// Rotor speeds given per step, row-major `(steps, n_rotors)`, held over each step
+/// (zero-order hold).
+#[derive(Clone, Copy, Debug)]
+pub struct HeldSpeeds<'a> {
+    data: &'a [f64],
+    n_rotors: usize,
+}
+
+impl<'a> HeldSpeeds<'a> {
+    /// Wraps `data` (row-major `(steps, n_rotors)`), checking that every speed is finite and
+    /// `>= 0`.
+    pub fn new(data: &'a [f64], n_rotors: usize) -> Result<Self> {
+        if n_rotors == 0 || data.len() % n_rotors != 0 {
+            return Err(Error::shape(
+                "u",
+                format!("(steps, {n_rotors})"),
+                format!("{} values", data.len()),
+            ));
+        }
+        check_speeds(data, n_rotors, "u")?;
+        Ok(Self { data, n_rotors })
+    }
+}
+
+/// Checks finite, non-negative speeds in a row-major `(rows, n_rotors)` array; the error names
+/// the first bad element as `name[row, rotor]`.
+pub fn check_speeds(data: &[f64], n_rotors: usize, name: &str) -> Result<()> {
+    if let Some(pos) = data.iter().position(|u| !(u.is_finite() && *u >= 0.0)) {
+        return Err(Error::invalid(
+            format!("{name}[{}, {}]", pos / n_rotors, pos % n_rotors),
+            "a finite rotor speed >= 0 (rad/s)",
+            data[pos],
+        ));
+    }
+    Ok(())
+}
+
+impl RotorInput for HeldSpeeds<'_> {
+    fn n_rotors(&self) -> usize {
+        self.n_rotors
+    }
+    #[inline(always)]
+    fn speed(&self, i: usize, step: usize, _t: f64) -> f64 {
+        self.data[step * self.n_rotors + i]
+    }
+    #[inline(always)]
+    fn speed_rate(&self, _i: usize, _step: usize, _t: f64) -> f64 {
+        0.0
+    }
+    fn steps(&self) -> Option<usize> {
+        Some(self.data.len() / self.n_rotors)
+    }
+}
+
+/// Per-rotor sinusoids `u_i(t) = offset_i + amplitude_i sin(omega_i t + phase_i)`, evaluated at
+/// every stage time (the paper's inputs: DESIGN.md section 5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sinusoid {
+    /// Offsets, rad/s.
+    pub offset: Vec<f64>,
+    /// Amplitudes, rad/s.
+    pub amplitude: Vec<f64>,
+    /// Angular frequencies, rad/s.
+    pub omega: Vec<f64>,
+    /// Phases, rad.
+    pub phase: Vec<f64>,
+}
+
+impl Sinusoid {
+    /// Builds a sinusoid input for `offset.len()` rotors; the other arguments have one value per
+    /// rotor. Checks finiteness and that the speed can never be negative
+    /// (`offset_i >= |amplitude_i|`).
+    pub fn new(
+        offset: Vec<f64>,
+        amplitude: Vec<f64>,
+        omega: Vec<f64>,
+        phase: Vec<f64>,
+    ) -> Result<Self> {
+        let n = offset.len();
+        if n == 0 {
+            return Err(Error::shape(
+                "offset",
+                "(n_rotors,) with n_rotors >= 1",
+                "(0,)",
+            ));
+        }
+        for (name, v) in [
+            ("amplitude", &amplitude),
+            ("omega", &omega),
+            ("phase", &phase),
+        ] {
+            if v.len() != n {
+                return Err(Error::shape(
+                    name,
+                    format!("({n},)"),
+                    format!("({},)", v.len()),
+                ));
+            }
+        }
+        for (name, v) in [
+            ("offset", &offset),
+            ("amplitude", &amplitude),
+            ("omega", &omega),
+            ("phase", &phase),
+        ] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(
+                    format!("{name}[{i}]"),
+                    "a finite number",
+                    v[i],
+                ));
+            }
+        }
+        for i in 0..n {
+            if offset[i] < amplitude[i].abs() {
+                return Err(Error::invalid(
+                    format!("offset[{i}]"),
+                    format!(
+                        ">= |amplitude[{i}]| = {} so the rotor speed stays >= 0 (rad/s)",
+                        amplitude[i].abs()
+                    ),
+                    offset[i],
+                ));
+            }
+        }
+        Ok(Self {
+            offset,
+            amplitude,
+            omega,
+            phase,
+        })
+    }
+
+    /// The paper's inputs: `u = [475.9 + 0.1 sin t, 476.2 + 0.1 sin t, 476, 476.1]` rad/s.
+    pub fn paper() -> Self {
+        Self::new(
+            vec![475.9, 476.2, 476.0, 476.1],
+            vec![0.1, 0.1, 0.0, 0.0],
+            vec![1.0; 4],
+            vec![0.0; 4],
+        )
+        .expect("valid")
+    }
+}
+
+impl RotorInput for Sinusoid {
+    fn n_rotors(&self) -> usize {
+        self.offset.len()
+    }
+    #[inline(always)]
+    fn speed(&self, i: usize, _step: usize, t: f64) -> f64 {
+        self.offset[i] + self.amplitude[i] * (self.omega[i] * t + self.phase[i]).sin()
+    }
+    #[inline(always)]
+    fn speed_rate(&self, i: usize, _step: usize, t: f64) -> f64 {
+        self.amplitude[i] * self.omega[i] * (self.omega[i] * t + self.phase[i]).cos()
+    }
+    fn steps(&self) -> Option<usize> {
+        None
+    }
+}
+
+impl<T: RotorInput + ?Sized> RotorInput for &T {
+    fn n_rotors(&self) -> usize {
+        (**self).n_rotors()
+    }
+    #[inline(always)]
+    fn speed(&self, i: usize, step: usize, t: f64) -> f64 {
+        (**self).speed(i, step, t)
+    }
+    #[inline(always)]
+    fn speed_rate(&self, i: usize, step: usize, t: f64) -> f64 {
+        (**self).speed_rate(i, step, t)
+    }
+    fn steps(&self) -> Option<usize> {
+        (**self).steps()
+    }
+}
+
+/// One input per trajectory of a batch.
+pub trait InputBatch: Sync {
+    /// The input of one trajectory.
+    type Item<'a>: RotorInput
+    where
+        Self: 'a;
+    /// Number of trajectories it has inputs for (`None`: the same input for any number).
+    fn len(&self) -> Option<usize>;
+    /// `true` when it has inputs for no trajectory.
+    fn is_empty(&self) -> bool {
+        self.len() == Some(0)
+    }
+    /// The input of trajectory `b`.
+    fn get(&self, b: usize) -> Self::Item<'_>;
+}
+
+/// The same input for every trajectory of a batch.
+#[derive(Clone, Copy, Debug)]
+pub struct Shared<I>(pub I);
+
+impl<I: RotorInput> InputBatch for Shared<I> {
+    type Item<'a>
+        = &'a I
+    where
+        Self: 'a;
+    fn len(&self) -> Option<usize> {
+        None
+    }
+    fn get(&self, _b: usize) -> &I {
+        &self.0
+    }
+}
+
+/// Held speeds for a batch, row-major `(batch, steps, n_rotors)`.
+#[derive(Clone, Copy, Debug)]
+pub struct HeldBatch<'a> {
+    data: &'a [f64],
+    batch: usize,
+    steps: usize,
+    n_rotors: usize,
+}
+
+impl<'a> HeldBatch<'a> {
+    /// Wraps `data` of shape `(batch, steps, n_rotors)`, checking its length and every speed.
+    pub fn new(data: &'a [f64], batch: usize, steps: usize, n_rotors: usize) -> Result<Self> {
+        if data.len() != batch * steps * n_rotors || n_rotors == 0 {
+            return Err(Error::shape(
+                "u",
+                format!("({batch}, {steps}, {n_rotors})"),
+                format!("{} values", data.len()),
+            ));
+        }
+        if let Some(pos) = data.iter().position(|u| !(u.is_finite() && *u >= 0.0)) {
+            let per = steps * n_rotors;
+            return Err(Error::invalid(
+                format!(
+                    "u[{}, {}, {}]",
+                    pos / per,
+                    (pos % per) / n_rotors,
+                    pos % n_rotors
+                ),
+                "a finite rotor speed >= 0 (rad/s)",
+                data[pos],
+            ));
+        }
+        Ok(Self {
+            data,
+            batch,
+            steps,
+            n_rotors,
+        })
+    }
+}
+
+impl<'a> InputBatch for HeldBatch<'a> {
+    type Item<'b>
+        = HeldSpeeds<'b>
+    where
+        Self: 'b;
+    fn len(&self) -> Option<usize> {
+        Some(self.batch)
+    }
+    fn get(&self, b: usize) -> HeldSpeeds<'_> {
+        let per = self.steps * self.n_rotors;
+        HeldSpeeds {
+            data: &self.data[b * per..(b + 1) * per],
+            n_rotors: self.n_rotors,
+        }
+    }
+}

@@ -1,0 +1,187 @@
+//! The three multirotor models of DESIGN.md section 3, one file each, behind one [`Model`]
+//! trait.
+//!
+//! | model | file | native state | attitude equation |
+//! |---|---|---|---|
+//! | [`NewtonEuler`] (N-E) | `newton_euler.rs` | `[p, eta, v_body, omega_body]` | `J omega_dot = M - omega x J omega` (paper eq. 2) |
+//! | [`EulerLagrange`] (E-L, literature) | `euler_lagrange.rs` | `q = [p, eta, p_dot, eta_dot]` | `M = J_R eta_ddot + C eta_dot` (eq. 4 / 12) |
+//! | [`RevisedEulerLagrange`] (r-E-L) | `revised_euler_lagrange.rs` | `q` | `W^T M = J_R eta_ddot + C eta_dot` (eq. 32) |
+//!
+//! `M` above is the total body torque: rotor moments, plus the gyroscopic torque
+//! `M_g = -Jr (omega x e3) Omega_r` when [`ModelOptions::gyroscopic`] is on, plus the
+//! rotor-acceleration reaction `-Jr Omega_r_dot e3` when [`ModelOptions::rotor_acceleration`] is
+//! on. Each model is integrated in its own native coordinates; `q` is what goes in and comes out.
+
+mod euler_lagrange;
+pub mod lagrange;
+mod newton_euler;
+mod revised_euler_lagrange;
+
+pub use euler_lagrange::EulerLagrange;
+pub use newton_euler::NewtonEuler;
+pub use revised_euler_lagrange::RevisedEulerLagrange;
+
+use nalgebra::{Matrix3, SVector, Vector3};
+use std::fmt;
+use std::str::FromStr;
+
+use crate::error::Error;
+use crate::sequence::EulerSequence;
+use crate::vehicle::{Drive, RigidBody};
+
+/// A 12-dimensional state: canonical `q = [p, eta, p_dot, eta_dot]`, or a model's native state.
+pub type State = SVector<f64, 12>;
+
+/// Modelling choices shared by the three models.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ModelOptions {
+    /// Euler sequence of `eta` (default `zyx`).
+    pub sequence: EulerSequence,
+    /// Include the gyroscopic torque `M_g = -Jr (omega x e3) Omega_r` (default on, as the paper).
+    pub gyroscopic: bool,
+    /// Include the rotor-acceleration reaction torque `-Jr (sum s_i u_dot_i) e3` (default off, as
+    /// the paper). Held-sample inputs have `u_dot = 0` within a step.
+    pub rotor_acceleration: bool,
+}
+
+impl Default for ModelOptions {
+    fn default() -> Self {
+        Self {
+            sequence: EulerSequence::Zyx,
+            gyroscopic: true,
+            rotor_acceleration: false,
+        }
+    }
+}
+
+/// Which of the three models.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ModelKind {
+    /// Newton-Euler, [`NewtonEuler`].
+    NewtonEuler,
+    /// Literature Euler-Lagrange, [`EulerLagrange`].
+    EulerLagrange,
+    /// Revised Euler-Lagrange, [`RevisedEulerLagrange`] (default).
+    #[default]
+    RevisedEulerLagrange,
+}
+
+impl ModelKind {
+    /// All three, in the order N-E, E-L, r-E-L.
+    pub const ALL: [ModelKind; 3] = [
+        Self::NewtonEuler,
+        Self::EulerLagrange,
+        Self::RevisedEulerLagrange,
+    ];
+
+    /// Short name: `"ne"`, `"el"` or `"rel"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::NewtonEuler => "ne",
+            Self::EulerLagrange => "el",
+            Self::RevisedEulerLagrange => "rel",
+        }
+    }
+}
+
+impl fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ModelKind {
+    type Err = Error;
+    /// `"ne"`, `"el"`, `"rel"` or `"newton-euler"`, `"euler-lagrange"`,
+    /// `"revised-euler-lagrange"` (case-insensitive, `_` or `-`).
+    fn from_str(s: &str) -> Result<Self, Error> {
+        match s.to_ascii_lowercase().replace('_', "-").as_str() {
+            "ne" | "newton-euler" => Ok(Self::NewtonEuler),
+            "el" | "euler-lagrange" => Ok(Self::EulerLagrange),
+            "rel" | "revised-euler-lagrange" => Ok(Self::RevisedEulerLagrange),
+            _ => Err(Error::invalid(
+                "model",
+                "one of 'ne', 'el', 'rel' (or 'newton-euler', 'euler-lagrange', 'revised-euler-lagrange')",
+                format!("{s:?}"),
+            )),
+        }
+    }
+}
+
+/// A multirotor model: a right-hand side in native coordinates and the conversions to and
+/// from canonical `q`.
+pub trait Model: Copy + Send + Sync {
+    /// Which model this is.
+    const KIND: ModelKind;
+
+    /// The modelling options.
+    fn options(&self) -> &ModelOptions;
+
+    /// The rigid-body parameters.
+    fn body(&self) -> &RigidBody;
+
+    /// The native state of canonical `q` (the identity for the Euler-Lagrange models).
+    fn native_from_q(&self, q: &State) -> State;
+
+    /// Canonical `q` of a native state.
+    fn q_from_native(&self, x: &State) -> State;
+
+    /// Time derivative of the native state under `drive`.
+    fn derivative(&self, x: &State, drive: &Drive) -> State;
+
+    /// Time derivative of canonical `q` under `drive`, whatever the native coordinates.
+    fn q_derivative(&self, q: &State, drive: &Drive) -> State;
+}
+
+/// Splits a state into its four 3-vectors.
+#[inline(always)]
+pub fn split(x: &State) -> [Vector3<f64>; 4] {
+    [
+        x.fixed_rows::<3>(0).into(),
+        x.fixed_rows::<3>(3).into(),
+        x.fixed_rows::<3>(6).into(),
+        x.fixed_rows::<3>(9).into(),
+    ]
+}
+
+/// Joins four 3-vectors into a state.
+#[inline(always)]
+pub fn join(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>, d: &Vector3<f64>) -> State {
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(a);
+    x.fixed_rows_mut::<3>(3).copy_from(b);
+    x.fixed_rows_mut::<3>(6).copy_from(c);
+    x.fixed_rows_mut::<3>(9).copy_from(d);
+    x
+}
+
+/// The total body torque of DESIGN.md section 2 at body rate `omega`:
+/// `M + M_g + M_a`, `M_g = -Jr (omega x e3) Omega_r` (if gyroscopic),
+/// `M_a = -Jr Omega_r_dot e3` (if rotor_acceleration).
+#[inline(always)]
+pub fn body_torque(
+    body: &RigidBody,
+    options: &ModelOptions,
+    omega: &Vector3<f64>,
+    drive: &Drive,
+) -> Vector3<f64> {
+    let mut m = drive.torque;
+    if options.gyroscopic {
+        // omega x e3 = (omega_y, -omega_x, 0)
+        let jr_spin = body.rotor_inertia * drive.spin;
+        m.x -= jr_spin * omega.y;
+        m.y += jr_spin * omega.x;
+    }
+    if options.rotor_acceleration {
+        m.z -= body.rotor_inertia * drive.spin_rate;
+    }
+    m
+}
+
+/// World-frame translational acceleration `p_ddot = (T/m) R e3 - g e3` (paper eqs. 5 and 7).
+#[inline(always)]
+pub fn world_acceleration(body: &RigidBody, r: &Matrix3<f64>, drive: &Drive) -> Vector3<f64> {
+    let mut a: Vector3<f64> = r.column(2) * (drive.thrust / body.mass);
+    a.z -= body.gravity;
+    a
+}

@@ -1,0 +1,114 @@
+//! Newton-Euler (N-E), paper eqs. 2-3, integrated in its native coordinates
+//! `x = [p, eta, v_body, omega_body]`:
+//!
+//! ```text
+//! p_dot     = R(eta) v
+//! eta_dot   = W(eta)^-1 omega                          (eq. 10)
+//! v_dot     = (T/m) e3 - omega x v - g R^T e3          (eq. 3)
+//! omega_dot = J^-1 (M + M_g - omega x J omega)         (eq. 2)
+//! ```
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::models::{body_torque, join, split, Model, ModelKind, ModelOptions, State};
+use crate::sequence::Trig;
+use crate::vehicle::{Drive, RigidBody};
+
+/// The Newton-Euler model.
+///
+/// ```
+/// use fastrotor_dynamics::{Model, ModelOptions, NewtonEuler, State, Vehicle};
+/// let veh = Vehicle::paper();
+/// let ne = NewtonEuler::new(veh.body().unwrap(), ModelOptions::default());
+/// let u = veh.hover_speed();
+/// let drive = veh.mixer().unwrap().drive(|_| u);
+/// // A level vehicle at hover speed does not accelerate.
+/// let xdot = ne.derivative(&State::zeros(), &drive);
+/// assert!(xdot.amax() < 1e-12);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NewtonEuler {
+    /// Rigid-body parameters.
+    pub body: RigidBody,
+    /// Modelling options.
+    pub options: ModelOptions,
+}
+
+impl NewtonEuler {
+    /// The model for `body` with `options`.
+    pub fn new(body: RigidBody, options: ModelOptions) -> Self {
+        Self { body, options }
+    }
+
+    #[inline(always)]
+    fn w_inv(w: &Matrix3<f64>) -> Matrix3<f64> {
+        w.try_inverse().unwrap_or_else(|| Matrix3::repeat(f64::NAN))
+    }
+}
+
+impl Model for NewtonEuler {
+    const KIND: ModelKind = ModelKind::NewtonEuler;
+
+    fn options(&self) -> &ModelOptions {
+        &self.options
+    }
+
+    fn body(&self) -> &RigidBody {
+        &self.body
+    }
+
+    /// `v = R^T p_dot`, `omega = W eta_dot` (eqs. 6, 9).
+    fn native_from_q(&self, q: &State) -> State {
+        let [p, eta, p_dot, eta_dot] = split(q);
+        let trig = Trig::new(&eta);
+        let seq = self.options.sequence;
+        let v = seq.rotation_trig(&trig).tr_mul(&p_dot);
+        let omega = seq.w_matrix_trig(&trig) * eta_dot;
+        join(&p, &eta, &v, &omega)
+    }
+
+    /// `p_dot = R v`, `eta_dot = W^-1 omega` (eq. 10).
+    fn q_from_native(&self, x: &State) -> State {
+        let [p, eta, v, omega] = split(x);
+        let trig = Trig::new(&eta);
+        let seq = self.options.sequence;
+        let p_dot = seq.rotation_trig(&trig) * v;
+        let eta_dot = Self::w_inv(&seq.w_matrix_trig(&trig)) * omega;
+        join(&p, &eta, &p_dot, &eta_dot)
+    }
+
+    #[inline]
+    fn derivative(&self, x: &State, drive: &Drive) -> State {
+        let [_, eta, v, omega] = split(x);
+        let b = &self.body;
+        let seq = self.options.sequence;
+        let trig = Trig::new(&eta);
+        let r = seq.rotation_trig(&trig);
+        let p_dot = r * v;
+        let eta_dot = Self::w_inv(&seq.w_matrix_trig(&trig)) * omega;
+        // R^T e3 is the third row of R.
+        let r_t_e3 = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let mut v_dot = -omega.cross(&v) - r_t_e3 * b.gravity;
+        v_dot.z += drive.thrust / b.mass;
+        let m = body_torque(b, &self.options, &omega, drive);
+        let omega_dot = b.inertia_inv * (m - omega.cross(&(b.inertia * omega)));
+        join(&p_dot, &eta_dot, &v_dot, &omega_dot)
+    }
+
+    /// By the chain rule: `p_ddot = R (v_dot + omega x v)`,
+    /// `eta_ddot = W^-1 (omega_dot - W_dot eta_dot)`.
+    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
+        let x = self.native_from_q(q);
+        let xd = self.derivative(&x, drive);
+        let [_, eta, v, omega] = split(&x);
+        let [p_dot, eta_dot, v_dot, omega_dot] = split(&xd);
+        let seq = self.options.sequence;
+        let trig = Trig::new(&eta);
+        let r = seq.rotation_trig(&trig);
+        let [d1, d2, _] = seq.w_partials_trig(&trig);
+        let w_dot_eta_dot = (d1 * eta_dot) * eta_dot[0] + (d2 * eta_dot) * eta_dot[1];
+        let p_ddot = r * (v_dot + omega.cross(&v));
+        let eta_ddot = Self::w_inv(&seq.w_matrix_trig(&trig)) * (omega_dot - w_dot_eta_dot);
+        join(&p_dot, &eta_dot, &p_ddot, &eta_ddot)
+    }
+}

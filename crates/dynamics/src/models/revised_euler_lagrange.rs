@@ -1,0 +1,59 @@
+//! The revised Euler-Lagrange model (r-E-L), the paper's correction (eqs. 16 and 32). Native
+//! coordinates are `q = [p, eta, p_dot, eta_dot]`:
+//!
+//! ```text
+//! p_ddot   = (T/m) R e3 - g e3                          (eq. 5)
+//! eta_ddot = J_R^-1 (W^T (M + M_g) - C eta_dot)         (eq. 32: W^T M = J_R eta_ddot + C eta_dot)
+//! ```
+//!
+//! The generalized force conjugate to `eta` is `W^T M` (eq. 16), which makes the model
+//! mathematically identical to Newton-Euler (the paper's proof, eqs. 28-31).
+
+use crate::models::{lagrange, Model, ModelKind, ModelOptions, State};
+use crate::vehicle::{Drive, RigidBody};
+
+/// The revised Euler-Lagrange model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RevisedEulerLagrange {
+    /// Rigid-body parameters.
+    pub body: RigidBody,
+    /// Modelling options.
+    pub options: ModelOptions,
+}
+
+impl RevisedEulerLagrange {
+    /// The model for `body` with `options`.
+    pub fn new(body: RigidBody, options: ModelOptions) -> Self {
+        Self { body, options }
+    }
+}
+
+impl Model for RevisedEulerLagrange {
+    const KIND: ModelKind = ModelKind::RevisedEulerLagrange;
+
+    fn options(&self) -> &ModelOptions {
+        &self.options
+    }
+
+    fn body(&self) -> &RigidBody {
+        &self.body
+    }
+
+    fn native_from_q(&self, q: &State) -> State {
+        *q
+    }
+
+    fn q_from_native(&self, x: &State) -> State {
+        *x
+    }
+
+    /// Generalized torque `tau = W^T (M + M_g)` (eq. 16).
+    #[inline]
+    fn derivative(&self, x: &State, drive: &Drive) -> State {
+        lagrange::derivative(&self.body, &self.options, x, drive, |w, m| w.tr_mul(m))
+    }
+
+    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
+        self.derivative(q, drive)
+    }
+}
