@@ -39,6 +39,8 @@ pub mod scheme;
 pub mod sequence;
 pub mod vehicle;
 
+pub use nalgebra;
+
 pub use error::{Error, Result};
 pub use input::{HeldBatch, HeldSpeeds, InputBatch, RotorInput, Shared, Sinusoid};
 pub use models::{

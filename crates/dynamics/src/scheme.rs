@@ -124,17 +124,17 @@ impl<const S: usize> Tableau<S> {
         let mut k = [State::zeros(); S];
         for i in 0..S {
             let mut xi = *x;
-            for j in 0..i {
-                if self.a[i][j] != 0.0 {
-                    xi += k[j] * (h * self.a[i][j]);
+            for (kj, &aij) in k[..i].iter().zip(&self.a[i][..i]) {
+                if aij != 0.0 {
+                    xi += kj * (h * aij);
                 }
             }
             k[i] = f(t + self.c[i] * h, &xi);
         }
         let mut out = *x;
-        for i in 0..S {
-            if self.b[i] != 0.0 {
-                out += k[i] * (h * self.b[i]);
+        for (ki, &bi) in k.iter().zip(&self.b) {
+            if bi != 0.0 {
+                out += ki * (h * bi);
             }
         }
         out

@@ -440,7 +440,8 @@ mod tests {
 
     #[test]
     fn validate_names_the_field() {
-        let cases: Vec<(Box<dyn Fn(&mut Vehicle)>, &str)> = vec![
+        type Mutation = Box<dyn Fn(&mut Vehicle)>;
+        let cases: Vec<(Mutation, &str)> = vec![
             (Box::new(|v| v.mass = 0.0), "mass"),
             (Box::new(|v| v.mass = f64::NAN), "mass"),
             (Box::new(|v| v.k_thrust = -1.0), "k_thrust"),

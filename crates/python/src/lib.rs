@@ -1,1 +1,26 @@
-pub fn placeholder() {}
+//! `fastrotor._core`: the thin pyo3 + numpy layer over `fastrotor-dynamics`. It converts,
+//! validates and registers; the physics lives in the core crate, the public API in
+//! `python/fastrotor`. One file per exposed concept; errors are mapped in `errors.rs`.
+
+mod errors;
+mod kinematics;
+mod simulator;
+mod vehicle;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<simulator::PySimulator>()?;
+    m.add_function(wrap_pyfunction!(vehicle::validate_vehicle, m)?)?;
+    m.add_function(wrap_pyfunction!(vehicle::allocation_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(vehicle::preset, m)?)?;
+    m.add_function(wrap_pyfunction!(vehicle::layout, m)?)?;
+    m.add_function(wrap_pyfunction!(kinematics::rotation_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(kinematics::w_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(kinematics::w_partials, m)?)?;
+    m.add_function(wrap_pyfunction!(kinematics::singularity_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(kinematics::coriolis, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,62 @@
+//! The one place where core errors become Python exceptions.
+//!
+//! Parameter and shape errors become `ValueError`; integration failures become
+//! `fastrotor.IntegrationError` / `fastrotor.SingularityError` (defined in
+//! `python/fastrotor/errors.py`), carrying the trajectory, step and time as attributes.
+
+use fastrotor_dynamics::Error;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// Newtype over the core error (the orphan rule forbids `From<Error> for PyErr`).
+pub struct CoreError(pub Error);
+
+impl From<Error> for CoreError {
+    fn from(e: Error) -> Self {
+        Self(e)
+    }
+}
+
+fn python_exception<'py, A: pyo3::call::PyCallArgs<'py>>(
+    py: Python<'py>,
+    class: &str,
+    args: A,
+) -> PyErr {
+    let made = py
+        .import("fastrotor.errors")
+        .and_then(|m| m.getattr(class))
+        .and_then(|cls| cls.call1(args));
+    match made {
+        Ok(value) => PyErr::from_value(value),
+        Err(e) => e,
+    }
+}
+
+impl From<CoreError> for PyErr {
+    fn from(err: CoreError) -> PyErr {
+        let msg = err.0.to_string();
+        Python::attach(|py| match err.0 {
+            Error::InvalidParameter { .. } | Error::Shape { .. } => PyValueError::new_err(msg),
+            Error::NonFinite {
+                trajectory,
+                step,
+                time,
+            } => python_exception(py, "IntegrationError", (msg, trajectory, step, time)),
+            Error::Singularity {
+                trajectory,
+                step,
+                time,
+                angle,
+                distance,
+            } => python_exception(
+                py,
+                "SingularityError",
+                (msg, trajectory, step, time, angle, distance),
+            ),
+            _ => PyValueError::new_err(msg),
+        })
+    }
+}
+
+/// `Result` with the core error, convertible to `PyResult` with `?`.
+pub type CoreResult<T> = Result<T, CoreError>;

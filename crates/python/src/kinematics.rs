@@ -1,0 +1,138 @@
+//! Euler-sequence kinematics for Python: `R(eta)`, `W(eta)`, `dW/deta`, the singularity
+//! distance and the Coriolis term, vectorized over a leading axis.
+
+use fastrotor_dynamics::models::lagrange::coriolis as core_coriolis;
+use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
+use fastrotor_dynamics::{Error, EulerSequence};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArray1,
+    PyReadonlyArray2, PyUntypedArrayMethods,
+};
+use pyo3::prelude::*;
+
+use crate::errors::{CoreError, CoreResult};
+
+fn vectors(a: &PyReadonlyArray2<'_, f64>, name: &str) -> CoreResult<Vec<Vector3<f64>>> {
+    if a.shape()[1] != 3 {
+        return Err(Error::shape(name, "(..., 3)", format!("{:?}", a.shape())).into());
+    }
+    let s = a
+        .as_slice()
+        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?;
+    Ok(s.chunks_exact(3).map(Vector3::from_column_slice).collect())
+}
+
+fn sequence(s: &str) -> CoreResult<EulerSequence> {
+    Ok(s.parse()?)
+}
+
+/// Row-major flattening of matrices.
+fn matrices_out<'py>(
+    py: Python<'py>,
+    ms: impl Iterator<Item = Matrix3<f64>>,
+    shape: Vec<usize>,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let mut out = Vec::new();
+    for m in ms {
+        out.extend(m.transpose().iter());
+    }
+    out.into_pyarray(py).reshape(shape)
+}
+
+/// `R(eta)` for `eta` (M, 3) -> (M, 3, 3).
+#[pyfunction]
+pub fn rotation_matrix<'py>(
+    py: Python<'py>,
+    eta: PyReadonlyArray2<'py, f64>,
+    sequence: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let seq = self::sequence(sequence)?;
+    let e = vectors(&eta, "eta")?;
+    let m = e.len();
+    matrices_out(py, e.iter().map(|x| seq.rotation(x)), vec![m, 3, 3])
+}
+
+/// `W(eta)` for `eta` (M, 3) -> (M, 3, 3).
+#[pyfunction]
+pub fn w_matrix<'py>(
+    py: Python<'py>,
+    eta: PyReadonlyArray2<'py, f64>,
+    sequence: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let seq = self::sequence(sequence)?;
+    let e = vectors(&eta, "eta")?;
+    let m = e.len();
+    matrices_out(py, e.iter().map(|x| seq.w_matrix(x)), vec![m, 3, 3])
+}
+
+/// `dW/deta_k` for `eta` (M, 3) -> (M, 3, 3, 3), index `[m, k]` is `dW/deta_{k+1}`.
+#[pyfunction]
+pub fn w_partials<'py>(
+    py: Python<'py>,
+    eta: PyReadonlyArray2<'py, f64>,
+    sequence: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let seq = self::sequence(sequence)?;
+    let e = vectors(&eta, "eta")?;
+    let m = e.len();
+    matrices_out(
+        py,
+        e.iter().flat_map(|x| seq.w_partials(x)),
+        vec![m, 3, 3, 3],
+    )
+}
+
+/// Distance of the middle angle from its singular value, rad: `eta` (M, 3) -> (M,).
+#[pyfunction]
+pub fn singularity_distance<'py>(
+    py: Python<'py>,
+    eta: PyReadonlyArray2<'py, f64>,
+    sequence: &str,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let seq = self::sequence(sequence)?;
+    let e = vectors(&eta, "eta")?;
+    Ok(e.iter()
+        .map(|x| seq.singularity_distance(x))
+        .collect::<Vec<_>>()
+        .into_pyarray(py))
+}
+
+/// `C(eta, eta_dot) eta_dot` for inertia `J` (9,) row-major: (M, 3), (M, 3) -> (M, 3).
+#[pyfunction]
+pub fn coriolis<'py>(
+    py: Python<'py>,
+    eta: PyReadonlyArray2<'py, f64>,
+    eta_dot: PyReadonlyArray2<'py, f64>,
+    inertia: PyReadonlyArray1<'py, f64>,
+    sequence: &str,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let seq = self::sequence(sequence)?;
+    let e = vectors(&eta, "eta")?;
+    let ed = vectors(&eta_dot, "eta_dot")?;
+    if e.len() != ed.len() {
+        return Err(CoreError(Error::shape(
+            "eta_dot",
+            format!("({}, 3) like eta", e.len()),
+            format!("{:?}", eta_dot.shape()),
+        ))
+        .into());
+    }
+    let j = inertia
+        .as_slice()
+        .map_err(|_| CoreError(Error::shape("inertia", "contiguous (9,)", "non-contiguous")))?;
+    if j.len() != 9 {
+        return Err(CoreError(Error::shape(
+            "inertia",
+            "(3, 3)",
+            format!("{} values", j.len()),
+        ))
+        .into());
+    }
+    let j = Matrix3::from_row_slice(j);
+    fastrotor_dynamics::vehicle::validate_inertia(&j).map_err(CoreError)?;
+    let mut out = Vec::with_capacity(e.len() * 3);
+    for (x, xd) in e.iter().zip(&ed) {
+        out.extend(core_coriolis(seq, &j, x, xd).iter());
+    }
+    out.into_pyarray(py).reshape([e.len(), 3])
+}

@@ -1,0 +1,47 @@
+"""fastrotor: fast, correct multirotor dynamics with a Rust core.
+
+Three attitude models — Newton-Euler (``"ne"``), the literature Euler-Lagrange model
+(``"el"``) and the revised Euler-Lagrange model (``"rel"``) of Martini et al. (J. Intell.
+Robot. Syst. 110, 2024) — for any Euler sequence and rotor layout, fixed-step Runge-Kutta
+schemes ``ode1``..``ode5`` and batched rollouts.
+
+>>> import fastrotor as fr, numpy as np
+>>> sim = fr.Simulator(fr.Vehicle.preset("paper"), model="rel", scheme="ode3", dt=0.01)
+>>> q = sim.rollout(np.zeros(12), fr.Sinusoid.paper(), steps=100)
+>>> q.shape
+(101, 12)
+"""
+
+from __future__ import annotations
+
+from ._core import __version__
+from .errors import IntegrationError, SingularityError
+from .kinematics import SEQUENCES, coriolis, rotation_matrix, singularity_distance, w_matrix, w_partials
+from .metrics import BLOCKS, block_rmse, rmse
+from .simulator import MODELS, ORDERS, SCHEMES, Simulator, Sinusoid
+from .vehicle import LAYOUTS, PRESETS, Rotor, Vehicle, layout
+
+__all__ = [
+    "__version__",
+    "BLOCKS",
+    "IntegrationError",
+    "LAYOUTS",
+    "MODELS",
+    "ORDERS",
+    "PRESETS",
+    "Rotor",
+    "SCHEMES",
+    "SEQUENCES",
+    "SingularityError",
+    "Simulator",
+    "Sinusoid",
+    "Vehicle",
+    "block_rmse",
+    "coriolis",
+    "layout",
+    "rmse",
+    "rotation_matrix",
+    "singularity_distance",
+    "w_matrix",
+    "w_partials",
+]

@@ -1,0 +1,583 @@
+"""The independent multibody reference: any `Vehicle` as a MuJoCo model.
+
+The paper checks its models against Simscape Multibody (section 4.2); this project uses MuJoCo
+(PyPI ``mujoco``, the optional extra ``fastrotor[mujoco]``). Nothing here uses the equations of
+DESIGN.md section 3: MuJoCo gets only the structure, the masses and inertias, gravity and the
+rotor forces, and its own multibody dynamics produce the rest.
+
+What is modelled (:func:`build_mjcf`)
+-------------------------------------
+- ``frame``: a body on a free joint. The free-joint origin is the vehicle's centre of mass, our
+  ``p``; the body axes are our body frame (x forward, y left, z up).
+- ``rotor{i}``: one body per rotor, at ``r_i`` in the frame, on a hinge about body ``+z`` (the
+  rotor axis), with its centre of mass on the axis and inertia ``diag(It, It, Jr)``: ``Jr`` is
+  the vehicle's ``rotor_inertia``, ``It = Jr / 2`` (a thin disc) and its mass ``m_r`` is
+  ``rotor_mass`` (default 1 % of the vehicle's mass, e.g. 12 g for the ``paper`` preset, a
+  propeller's mass). The rotors are axisymmetric about their hinges, so spinning them does not
+  move the composite centre of mass or change the composite inertia.
+- The frame body gets the rest: mass ``m - n m_r``, the centre of mass and the full inertia
+  (``fullinertia``) that make the composite mass, centre of mass (at the free-joint origin) and
+  inertia about it equal the vehicle's ``m``, ``0`` and ``J`` to round-off
+  (:func:`composite_inertia` recomputes them from the compiled model).
+- Per rotor, four actuators (``ctrl`` is set every step and held over it):
+
+  * ``aero{i}``: a site actuator at the rotor hub with ``gear = (0, 0, k, 0, 0, -s_i b)`` in the
+    rotor's own frame and ``ctrl = u_i^2``: thrust ``k u_i^2`` along the rotor axis and the
+    aerodynamic drag torque ``b u_i^2`` opposing the rotor's spin, applied to the rotor body and
+    re-evaluated at every RK4 stage, so they follow the body.
+  * ``drive{i}``: a hinge motor (the rotor's electric motor, acting between frame and rotor),
+    feed-forward torque ``ctrl = s_i b u_i^2``, the torque that holds the rotor at speed against
+    its drag.
+  * ``servo{i}`` and ``phase{i}``: a PD servo on the hinge that drives the rotor's speed
+    relative to the frame to ``s_i u_i``: ``servo{i}`` is a velocity servo
+    ``kv (s_i u_i - qvel_i)`` and ``phase{i}`` an integrator actuator whose activation integrates
+    the commanded speed into a phase reference ``theta_ref`` and pushes ``kp (theta_ref -
+    qpos_i)``. The phase term is integral action on the speed: it cancels the steady speed error
+    that a pure velocity servo keeps whenever the frame's yaw accelerates (the motor must then
+    also spin the rotor up with the frame, a torque the feed-forward does not know), which would
+    make MuJoCo's error first order in the step. Gains in units of the MuJoCo step ``h``:
+    ``kv = 2 Jr / h``, ``kp = Jr / h^2`` (a double pole at ``-1/h``, well inside RK4's stability
+    region; a tracking error decays by about 0.4 per step).
+
+  The yaw reaction torque (the motors' reaction on the frame), the gyroscopic torque and the
+  reaction to rotor acceleration all come out of MuJoCo's multibody dynamics. The commanded
+  ``u`` sets the thrust and drag; the achieved hinge speeds are read back and their worst
+  relative deviation from the command is reported (:attr:`MujocoResult.max_rotor_speed_deviation`).
+- ``<option integrator="RK4" timestep="h" gravity="0 0 -g"/>``, contacts disabled (and every
+  geom has ``contype = conaffinity = 0``; the geoms are only for viewing),
+  ``inertiafromgeom="false"``, no fluid forces, no joint damping or armature.
+
+Inputs and time (:class:`MujocoPlant`)
+--------------------------------------
+Rotor speeds are an array ``u`` of shape ``(N, n_rotors)`` in rad/s, sample ``k`` held constant
+over ``[k dt, (k + 1) dt)`` (zero-order hold). MuJoCo holds ``ctrl`` over a step, and the Rust
+rollouts hold array inputs over a step, so passing the same array to both makes the inputs
+match exactly. With ``substeps > 1`` MuJoCo takes ``substeps`` steps of ``h = dt / substeps`` per
+sample, still with the sample's speeds held (the servo gains follow ``h``). Because the command
+is piecewise constant, its derivative inside a step is zero and the feed-forward has no
+``Jr u_dot`` term; a jump of the command between samples is followed by the servo within a
+few steps, and the reaction torque of that rotor acceleration acts on the frame, as it would on
+a real vehicle.
+
+State conventions
+-----------------
+Our canonical ``q = [p, eta, p_dot, eta_dot]`` (DESIGN.md section 1) maps to MuJoCo's free joint
+as ``qpos = [p, quat(R(eta))]`` (quaternion ``w, x, y, z``, body to world) and
+``qvel = [p_dot, omega]`` with the linear velocity in the world frame and the angular velocity
+``omega = W(eta) eta_dot`` in the body frame (MuJoCo's free-joint convention, pinned by a test).
+Back, ``eta`` is the chosen sequence's Euler angles of the quaternion; their branch (each
+rotation has two sets of Euler angles away from the singularity) is the one of the initial
+state, and the angles are made continuous across +-pi (never wrapped, as in our models);
+``eta_dot = W(eta)^-1 omega``. A trajectory passing through the Euler singularity has no
+continuous Euler-angle representation; MuJoCo's quaternion state is not affected by it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from typing import Any
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = ["MujocoPlant", "MujocoResult", "build_mjcf", "composite_inertia"]
+
+_SEQUENCES = (
+    "xyz", "xzy", "yxz", "yzx", "zxy", "zyx",
+    "xyx", "xzx", "yxy", "yzy", "zxz", "zyz",
+)
+# Rotor servo gains in units of the MuJoCo step h: kv = _SERVO_DAMPING Jr / h,
+# kp = _SERVO_STIFFNESS Jr / h^2 (a double pole at -1/h).
+_SERVO_DAMPING = 2.0
+_SERVO_STIFFNESS = 1.0
+# Default rotor mass as a fraction of the vehicle mass.
+_ROTOR_MASS_FRACTION = 0.01
+# Below this command (rad/s) the rotor-speed deviation is measured in rad/s, not relative.
+_SPEED_FLOOR = 1.0
+
+
+def _invalid(name: str, expected: str, got: Any) -> ValueError:
+    return ValueError(f"invalid {name}: expected {expected}, got {got!r}")
+
+
+def _invalid_shape(name: str, expected: str, got: Any) -> ValueError:
+    return ValueError(f"invalid shape of {name}: expected {expected}, got {got}")
+
+
+def _positive_finite(name: str, value: Any, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise _invalid(name, f"a finite number > 0 ({unit})", value) from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise _invalid(name, f"a finite number > 0 ({unit})", value)
+    return v
+
+
+def _check_sequence(sequence: Any) -> str:
+    if not isinstance(sequence, str) or sequence.lower() not in _SEQUENCES:
+        raise _invalid("sequence", f"one of {', '.join(_SEQUENCES)}", sequence)
+    return sequence.lower()
+
+
+def _check_substeps(substeps: Any) -> int:
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise _invalid("substeps", "an integer >= 1", substeps)
+    return int(substeps)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Params:
+    """The vehicle's parameters, read from the duck-typed vehicle and checked."""
+
+    mass: float
+    inertia: np.ndarray  # (3, 3)
+    positions: np.ndarray  # (n, 3)
+    spins: np.ndarray  # (n,)
+    k_thrust: float
+    k_drag: float
+    rotor_inertia: float
+    gravity: float
+
+    @property
+    def n_rotors(self) -> int:
+        return len(self.spins)
+
+    @classmethod
+    def of(cls, vehicle: Any) -> _Params:
+        mass = _positive_finite("vehicle.mass", vehicle.mass, "kg")
+        inertia = np.array(vehicle.inertia, dtype=float)
+        if inertia.shape != (3, 3):
+            raise _invalid_shape("vehicle.inertia", "(3, 3)", inertia.shape)
+        if not np.all(np.isfinite(inertia)) or not np.allclose(inertia, inertia.T, rtol=0, atol=1e-15):
+            raise _invalid("vehicle.inertia", "a finite symmetric matrix (kg m^2)", inertia.tolist())
+        inertia = 0.5 * (inertia + inertia.T)
+        if np.linalg.eigvalsh(inertia).min() <= 0.0:
+            raise _invalid("vehicle.inertia", "a positive-definite matrix (kg m^2)", inertia.tolist())
+        rotors = list(vehicle.rotors)
+        if not rotors:
+            raise _invalid("vehicle.rotors", "at least one rotor", "none")
+        positions = np.array([np.asarray(r.position, dtype=float) for r in rotors])
+        if positions.shape != (len(rotors), 3) or not np.all(np.isfinite(positions)):
+            raise _invalid("vehicle.rotors[].position", "finite 3-vectors (m)", positions.tolist())
+        spins = np.array([float(r.spin) for r in rotors])
+        for i, s in enumerate(spins):
+            if s not in (1.0, -1.0):
+                raise _invalid(f"vehicle.rotors[{i}].spin", "+1 or -1", rotors[i].spin)
+        k_thrust = _positive_finite("vehicle.k_thrust", vehicle.k_thrust, "N s^2")
+        k_drag = float(vehicle.k_drag)
+        if not (math.isfinite(k_drag) and k_drag >= 0.0):
+            raise _invalid("vehicle.k_drag", "a finite number >= 0 (N m s^2)", vehicle.k_drag)
+        # A spinning rotor body needs an inertia about its hinge.
+        rotor_inertia = _positive_finite(
+            "vehicle.rotor_inertia", vehicle.rotor_inertia, "kg m^2 (the MuJoCo model spins a rotor body)"
+        )
+        gravity = float(vehicle.gravity)
+        if not math.isfinite(gravity):
+            raise _invalid("vehicle.gravity", "a finite number (m/s^2)", vehicle.gravity)
+        return cls(mass, inertia, positions, spins, k_thrust, k_drag, rotor_inertia, gravity)
+
+
+@dataclasses.dataclass(frozen=True)
+class _FrameInertial:
+    """Mass properties of the frame body and of each rotor body (body frame, SI)."""
+
+    frame_mass: float
+    frame_com: np.ndarray  # (3,)
+    frame_inertia: np.ndarray  # (3, 3) about frame_com
+    rotor_mass: float
+    rotor_diag: np.ndarray  # (3,): (It, It, Jr) about the rotor's centre (its hub)
+
+
+def _point_inertia(mass: float, r: np.ndarray) -> np.ndarray:
+    """Inertia of a point mass at ``r`` about the origin: ``m (|r|^2 I - r r^T)``."""
+    return mass * (np.dot(r, r) * np.eye(3) - np.outer(r, r))
+
+
+def _split_inertia(par: _Params, rotor_mass: float) -> _FrameInertial:
+    """The frame's mass properties that make the composite equal the vehicle's.
+
+    With rotor bodies of mass ``m_r`` and inertia ``diag(It, It, Jr)`` at ``r_i``:
+    ``m_f = m - n m_r``, ``c_f = -m_r sum r_i / m_f`` (composite centre of mass at the origin) and
+    ``J_f = J - sum_i [diag(It, It, Jr) + m_r (|r_i|^2 I - r_i r_i^T)] - m_f (|c_f|^2 I - c_f c_f^T)``
+    about ``c_f``.
+    """
+    n = par.n_rotors
+    jr = par.rotor_inertia
+    rotor_diag = np.array([0.5 * jr, 0.5 * jr, jr])
+    frame_mass = par.mass - n * rotor_mass
+    if not frame_mass > 0.0:
+        raise _invalid(
+            "rotor_mass", f"less than vehicle.mass / n_rotors = {par.mass / n!r} kg", rotor_mass
+        )
+    frame_com = -rotor_mass * par.positions.sum(axis=0) / frame_mass
+    j_origin = par.inertia.copy()
+    for r in par.positions:
+        j_origin -= np.diag(rotor_diag) + _point_inertia(rotor_mass, r)
+    frame_inertia = j_origin - _point_inertia(frame_mass, frame_com)
+    frame_inertia = 0.5 * (frame_inertia + frame_inertia.T)
+    # MuJoCo wants a physical inertia: positive principal moments obeying A + B >= C.
+    lam = np.linalg.eigvalsh(frame_inertia)
+    if lam.min() <= 0.0 or lam[0] + lam[1] < lam[2] * (1.0 + 1e-9):
+        raise _invalid(
+            "rotor_mass",
+            "a rotor mass small enough that the frame body keeps a physical inertia "
+            f"(principal moments {lam.tolist()} kg m^2 left)",
+            rotor_mass,
+        )
+    return _FrameInertial(frame_mass, frame_com, frame_inertia, rotor_mass, rotor_diag)
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x) + 0.0)  # + 0.0 turns -0.0 into 0.0
+
+
+def _vec(v: Any) -> str:
+    return " ".join(_fmt(x) for x in np.ravel(v))
+
+
+def build_mjcf(vehicle: Any, *, dt: float, rotor_mass: float | None = None) -> str:
+    """The MJCF text of ``vehicle`` as a frame body plus one hinged body per rotor.
+
+    ``dt`` is the MuJoCo time step ``h`` in seconds (it also sets the servo gains
+    ``kv = 2 Jr / h``, ``kp = Jr / h^2``); ``rotor_mass`` is the mass of each rotor body in kg
+    (default 1 % of ``vehicle.mass``). See the module docstring for what is modelled. The
+    ``4 n`` actuators are ordered ``aero0..aero{n-1}``, ``drive0..``, ``servo0..``, ``phase0..``
+    with controls ``u_i^2`` (rad^2/s^2), ``s_i b u_i^2`` (N m), ``s_i u_i`` and ``s_i u_i``
+    (rad/s). Numbers are written with full double precision (``repr``).
+    """
+    h = _positive_finite("dt", dt, "s")
+    par = _Params.of(vehicle)
+    if rotor_mass is None:
+        rotor_mass = _ROTOR_MASS_FRACTION * par.mass
+    m_r = _positive_finite("rotor_mass", rotor_mass, "kg")
+    fi = _split_inertia(par, m_r)
+    n = par.n_rotors
+    kv = _SERVO_DAMPING * par.rotor_inertia / h
+    kp = _SERVO_STIFFNESS * par.rotor_inertia / h**2
+
+    j = fi.frame_inertia
+    full = [j[0, 0], j[1, 1], j[2, 2], j[0, 1], j[0, 2], j[1, 2]]
+    arm = float(np.max(np.linalg.norm(par.positions, axis=1)))
+    disc = max(0.3 * arm, 0.01)  # visual only
+    vis = 'contype="0" conaffinity="0" group="1"'
+
+    lines = [
+        '<mujoco model="fastrotor">',
+        '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+        f'  <option timestep="{_fmt(h)}" gravity="0 0 {_fmt(-par.gravity)}" integrator="RK4"',
+        '          density="0" viscosity="0" wind="0 0 0">',
+        '    <flag contact="disable"/>',
+        "  </option>",
+        "  <worldbody>",
+        '    <body name="frame" pos="0 0 0">',
+        '      <freejoint name="root"/>',
+        f'      <inertial pos="{_vec(fi.frame_com)}" mass="{_fmt(fi.frame_mass)}"'
+        f' fullinertia="{_vec(full)}"/>',
+        f'      <geom name="hub" type="sphere" size="{_fmt(0.25 * disc)}" {vis} rgba="0.3 0.3 0.3 1"/>',
+    ]
+    for i, (r, s) in enumerate(zip(par.positions, par.spins)):
+        rgba = "0.2 0.4 0.9 0.6" if s > 0 else "0.9 0.3 0.2 0.6"
+        lines += [
+            f'      <geom name="arm{i}" type="capsule" fromto="0 0 0 {_vec(r)}"'
+            f' size="{_fmt(0.03 * disc)}" {vis} rgba="0.3 0.3 0.3 1"/>',
+            f'      <body name="rotor{i}" pos="{_vec(r)}">',
+            f'        <joint name="spin{i}" type="hinge" axis="0 0 1"/>',
+            f'        <inertial pos="0 0 0" mass="{_fmt(fi.rotor_mass)}"'
+            f' diaginertia="{_vec(fi.rotor_diag)}"/>',
+            f'        <site name="hub{i}" pos="0 0 0"/>',
+            f'        <geom name="disc{i}" type="cylinder" size="{_fmt(disc)} {_fmt(0.02 * disc)}"'
+            f' {vis} rgba="{rgba}"/>',
+            "      </body>",
+        ]
+    lines += ["    </body>", "  </worldbody>", "  <actuator>"]
+    for i, s in enumerate(par.spins):
+        gear = [0.0, 0.0, par.k_thrust, 0.0, 0.0, -s * par.k_drag]
+        lines.append(f'    <general name="aero{i}" site="hub{i}" gear="{_vec(gear)}"/>')
+    for i in range(n):
+        lines.append(f'    <motor name="drive{i}" joint="spin{i}" gear="1"/>')
+    for i in range(n):
+        lines.append(f'    <velocity name="servo{i}" joint="spin{i}" kv="{_fmt(kv)}"/>')
+    for i in range(n):
+        lines.append(
+            f'    <general name="phase{i}" joint="spin{i}" dyntype="integrator"'
+            f' gainprm="{_fmt(kp)}" biastype="affine" biasprm="0 {_fmt(-kp)} 0"/>'
+        )
+    lines += ["  </actuator>", "</mujoco>", ""]
+    return "\n".join(lines)
+
+
+def composite_inertia(model: mujoco.MjModel) -> tuple[float, np.ndarray, np.ndarray]:
+    """Composite mass (kg), centre of mass (m) and inertia about it (kg m^2) of the free body.
+
+    Computed from the compiled model's body tables (``body_mass``, ``body_ipos``,
+    ``body_iquat``, ``body_inertia``, ``body_pos``, ``body_quat``) at the reference
+    configuration, summed over the subtree of the body that carries the free joint and expressed
+    in that body's frame (for :func:`build_mjcf` models: our body frame, origin at ``p``).
+    """
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    if free.size != 1:
+        raise _invalid("model", "a model with exactly one free joint", f"{free.size} free joints")
+    root = int(model.jnt_bodyid[free[0]])
+    pos = {root: np.zeros(3)}
+    rot = {root: np.eye(3)}
+    mat = np.zeros(9)
+    for b in range(root + 1, model.nbody):  # parents precede their children
+        p = int(model.body_parentid[b])
+        if p not in pos:
+            continue
+        mujoco.mju_quat2Mat(mat, model.body_quat[b])
+        pos[b] = pos[p] + rot[p] @ model.body_pos[b]
+        rot[b] = rot[p] @ mat.reshape(3, 3)
+    bodies = sorted(pos)
+    masses = np.array([model.body_mass[b] for b in bodies])
+    coms = []
+    inertias = []
+    for b in bodies:
+        mujoco.mju_quat2Mat(mat, model.body_iquat[b])
+        ri = rot[b] @ mat.reshape(3, 3)
+        coms.append(pos[b] + rot[b] @ model.body_ipos[b])
+        inertias.append(ri @ np.diag(model.body_inertia[b]) @ ri.T)
+    total = float(masses.sum())
+    com = np.einsum("b,bi->i", masses, np.array(coms)) / total
+    inertia = np.zeros((3, 3))
+    for m_b, c_b, i_b in zip(masses, coms, inertias):
+        inertia += i_b + _point_inertia(float(m_b), np.asarray(c_b) - com)
+    return total, com, inertia
+
+
+@dataclasses.dataclass(frozen=True)
+class MujocoResult:
+    """A MuJoCo rollout in our canonical coordinates.
+
+    ``q``: ``(N + 1, 12)`` states ``[p, eta, p_dot, eta_dot]`` at ``t``, the first being the
+    initial state; ``t``: ``(N + 1,)`` sample times, s; ``max_rotor_speed_deviation``: the worst
+    ``|s_i qvel_i - u_i| / max(u_i, 1 rad/s)`` over all rotors and samples (achieved hinge speed
+    at the end of each step against the speed commanded over it); ``rotor_speed``:
+    ``(N + 1, n_rotors)`` achieved rotor speeds ``s_i qvel_i``, rad/s.
+    """
+
+    q: np.ndarray
+    max_rotor_speed_deviation: float
+    t: np.ndarray
+    rotor_speed: np.ndarray | None = None
+
+
+class MujocoPlant:
+    """A vehicle simulated by MuJoCo, seen through our canonical state.
+
+    ``dt`` is the sample step (s) over which each input is held, ``sequence`` the Euler sequence
+    of the output angles (one of the 12, DESIGN.md section 1), ``substeps`` the number of MuJoCo
+    RK4 steps per sample (time step ``dt / substeps``), ``rotor_mass`` as in :func:`build_mjcf`.
+    Open loop: :meth:`rollout`. Closed loop: :meth:`reset`, then :meth:`step` once per sample
+    and :meth:`state`. The compiled model is :attr:`model`, the live data :attr:`data`, the MJCF
+    text :attr:`mjcf`; :attr:`max_rotor_speed_deviation` is the worst rotor-speed deviation since
+    the last reset or rollout (as in :class:`MujocoResult`).
+    """
+
+    def __init__(
+        self,
+        vehicle: Any,
+        *,
+        dt: float,
+        sequence: str = "zyx",
+        substeps: int = 1,
+        rotor_mass: float | None = None,
+    ) -> None:
+        self.dt = _positive_finite("dt", dt, "s")
+        self.substeps = _check_substeps(substeps)
+        self.sequence = _check_sequence(sequence)
+        self._par = _Params.of(vehicle)
+        self.timestep = self.dt / self.substeps
+        self.mjcf = build_mjcf(vehicle, dt=self.timestep, rotor_mass=rotor_mass)
+        self.model: mujoco.MjModel = mujoco.MjModel.from_xml_string(self.mjcf)
+        self.data = mujoco.MjData(self.model)
+        n = self._par.n_rotors
+        self.rotor_mass = float(self.model.body_mass[self.model.body("rotor0").id])
+        self.servo_gain = float(self.model.actuator_gainprm[2 * n, 0])  # kv, N m s / rad
+        self.servo_stiffness = float(self.model.actuator_gainprm[3 * n, 0])  # kp, N m / rad
+        self._hinge_dof = np.array([self.model.joint(f"spin{i}").dofadr[0] for i in range(n)])
+        self._free_qpos = int(self.model.joint("root").qposadr[0])
+        self._free_dof = int(self.model.joint("root").dofadr[0])
+        self._eta_prev: np.ndarray | None = None
+        self._branch = 0
+        self.max_rotor_speed_deviation = 0.0
+
+    @property
+    def n_rotors(self) -> int:
+        return self._par.n_rotors
+
+    # ---------------------------------------------------------------- conversions
+    def _check_q(self, q0: Any) -> np.ndarray:
+        q = np.array(q0, dtype=float)
+        if q.shape != (12,):
+            raise _invalid_shape("q0", "(12,)", q.shape)
+        if not np.all(np.isfinite(q)):
+            raise _invalid("q0", "finite values", q.tolist())
+        return q
+
+    def _check_u(self, name: str, u: Any, shape: tuple[int, ...] | None) -> np.ndarray:
+        arr = np.array(u, dtype=float)
+        n = self.n_rotors
+        if shape is None:
+            if arr.ndim != 2 or arr.shape[1] != n:
+                raise _invalid_shape(name, f"(N, {n}) (N samples, n_rotors)", arr.shape)
+        elif arr.shape != shape:
+            raise _invalid_shape(name, str(shape), arr.shape)
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+            bad = arr[~(np.isfinite(arr) & (arr >= 0.0))]
+            raise _invalid(name, "finite rotor speeds >= 0 (rad/s)", bad.ravel()[:4].tolist())
+        return arr
+
+    def _ctrl(self, u: np.ndarray) -> np.ndarray:
+        """Controls for rotor speeds ``u`` (..., n): ``[u^2, s b u^2, s u, s u]`` (see build_mjcf)."""
+        s = self._par.spins
+        u2 = u * u
+        return np.concatenate([u2, s * self._par.k_drag * u2, s * u, s * u], axis=-1)
+
+    def _w(self, eta: np.ndarray) -> np.ndarray:
+        """``W(eta)`` (..., 3, 3) of the plant's sequence, from the package (DESIGN.md section 1)."""
+        from . import w_matrix
+
+        return np.asarray(w_matrix(np.ascontiguousarray(eta, dtype=float), sequence=self.sequence))
+
+    def _set_state(self, q: np.ndarray, u0: np.ndarray) -> None:
+        from . import rotation_matrix
+
+        eta = q[3:6].copy()
+        w = self._w(eta)
+        if abs(np.linalg.det(w)) < 1e-12:
+            raise _invalid(
+                "q0", f"eta away from the singularity of sequence {self.sequence!r}", eta.tolist()
+            )
+        r = np.asarray(rotation_matrix(eta, sequence=self.sequence), dtype=float)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(r).ravel())
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        a, v = self._free_qpos, self._free_dof
+        d.qpos[a : a + 3] = q[0:3]
+        d.qpos[a + 3 : a + 7] = quat
+        d.qvel[v : v + 3] = q[6:9]
+        d.qvel[v + 3 : v + 6] = w @ q[9:12]
+        d.qvel[self._hinge_dof] = self._par.spins * u0
+        d.ctrl[:] = self._ctrl(u0)
+        self.max_rotor_speed_deviation = 0.0
+        # Branch of the Euler angles: the one of q0.
+        cand = self._euler_branches(d.qpos[None, a + 3 : a + 7])
+        dist = [np.sum(np.angle(np.exp(1j * (c[0] - eta))) ** 2) for c in cand]
+        self._branch = int(np.argmin(dist))
+        self._eta_prev = eta.copy()
+
+    def _euler_branches(self, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Both Euler-angle sets ``eta`` (..., 3) of unit quaternions ``quat`` (..., 4) (w, x, y, z)."""
+        seq = self.sequence
+        with warnings.catch_warnings():
+            # At the singularity scipy warns and picks eta1 = 0 (only eta1 + eta3 or eta3 - eta1
+            # is defined there); that is the best possible answer.
+            warnings.filterwarnings("ignore", message=".*[Gg]imbal lock.*")
+            ang = Rotation.from_quat(quat[..., [1, 2, 3, 0]]).as_euler(seq.upper())
+        eta = ang[..., ::-1]  # scipy: R = R_a(ang0) R_b(ang1) R_c(ang2); ours: eta = (ang2, ang1, ang0)
+        alt = eta.copy()
+        alt[..., 0] += np.pi
+        alt[..., 2] += np.pi
+        alt[..., 1] = -eta[..., 1] if seq[0] == seq[2] else np.pi - eta[..., 1]
+        return eta, alt
+
+    def _to_q(self, qpos: np.ndarray, qvel: np.ndarray, eta_ref: np.ndarray) -> np.ndarray:
+        """Canonical ``q`` (M, 12) from free-joint ``qpos`` (M, 7) and ``qvel`` (M, 6).
+
+        ``eta`` is continuous along the samples and starts at the 2 pi copy nearest ``eta_ref``.
+        """
+        eta = self._euler_branches(qpos[:, 3:7])[self._branch]
+        eta = eta + 2.0 * np.pi * np.round((eta_ref - eta[0]) / (2.0 * np.pi))
+        eta = np.unwrap(eta, axis=0)
+        eta_dot = np.linalg.solve(self._w(eta), qvel[:, 3:6, None])[..., 0]
+        return np.concatenate([qpos[:, 0:3], eta, qvel[:, 0:3], eta_dot], axis=1)
+
+    def _deviation(self, u: np.ndarray, speed: np.ndarray) -> float:
+        return float(np.max(np.abs(speed - u) / np.maximum(u, _SPEED_FLOOR), initial=0.0))
+
+    # ---------------------------------------------------------------- closed loop
+    def reset(self, q0: Any, u0: Any) -> np.ndarray:
+        """Set the state to ``q0`` (12,) with the rotors spinning at ``u0`` (n_rotors,) rad/s.
+
+        Time restarts at 0 and the running worst rotor-speed deviation at 0. Returns ``q0`` as
+        MuJoCo holds it (equal to ``q0`` to round-off).
+        """
+        q = self._check_q(q0)
+        u = self._check_u("u0", u0, (self.n_rotors,))
+        self._set_state(q, u)
+        return self.state()
+
+    def step(self, u: Any) -> np.ndarray:
+        """Advance one sample ``dt`` with rotor speeds ``u`` (n_rotors,) rad/s held; returns ``q``."""
+        if self._eta_prev is None:
+            raise RuntimeError("MujocoPlant.step: call reset(q0, u0) first")
+        u = self._check_u("u", u, (self.n_rotors,))
+        d = self.data
+        d.ctrl[:] = self._ctrl(u)
+        mujoco.mj_step(self.model, d, nstep=self.substeps)
+        speed = self._par.spins * d.qvel[self._hinge_dof]
+        self.max_rotor_speed_deviation = max(self.max_rotor_speed_deviation, self._deviation(u, speed))
+        return self.state()
+
+    def state(self) -> np.ndarray:
+        """The current canonical state ``q`` (12,), its angles continuous since :meth:`reset`."""
+        if self._eta_prev is None:
+            raise RuntimeError("MujocoPlant.state: call reset(q0, u0) first")
+        d = self.data
+        a, v = self._free_qpos, self._free_dof
+        q = self._to_q(d.qpos[None, a : a + 7], d.qvel[None, v : v + 6], self._eta_prev)[0]
+        self._eta_prev = q[3:6].copy()
+        return q
+
+    @property
+    def time(self) -> float:
+        """Simulated time since :meth:`reset`, s."""
+        return float(self.data.time)
+
+    @property
+    def rotor_speed(self) -> np.ndarray:
+        """Achieved rotor speeds ``s_i qvel_i`` (n_rotors,), rad/s."""
+        return self._par.spins * self.data.qvel[self._hinge_dof]
+
+    # ---------------------------------------------------------------- open loop
+    def rollout(self, q0: Any, u: Any) -> MujocoResult:
+        """Simulate from ``q0`` (12,) under rotor speeds ``u`` (N, n_rotors) rad/s, each held over ``dt``.
+
+        The rotors start at ``u[0]`` (at rest when ``N = 0``). Returns the ``N + 1`` canonical
+        states at ``t = k dt`` and the worst rotor-speed deviation; leaves the plant at the
+        final state (so :meth:`step` can continue from it).
+        """
+        q0 = self._check_q(q0)
+        u = self._check_u("u", u, None)
+        n_steps = u.shape[0]
+        self._set_state(q0, u[0] if n_steps else np.zeros(self.n_rotors))
+        m, d = self.model, self.data
+        a, v = self._free_qpos, self._free_dof
+        ctrl = self._ctrl(u)
+        qpos = np.empty((n_steps + 1, 7))
+        qvel = np.empty((n_steps + 1, 6))
+        hinge = np.empty((n_steps + 1, self.n_rotors))
+        qpos[0] = d.qpos[a : a + 7]
+        qvel[0] = d.qvel[v : v + 6]
+        hinge[0] = d.qvel[self._hinge_dof]
+        dof = self._hinge_dof
+        nsub = self.substeps
+        for k in range(n_steps):
+            d.ctrl[:] = ctrl[k]
+            mujoco.mj_step(m, d, nstep=nsub)
+            qpos[k + 1] = d.qpos[a : a + 7]
+            qvel[k + 1] = d.qvel[v : v + 6]
+            hinge[k + 1] = d.qvel[dof]
+        speed = hinge * self._par.spins
+        dev = self._deviation(u, speed[1:]) if n_steps else 0.0
+        self.max_rotor_speed_deviation = dev
+        q = self._to_q(qpos, qvel, q0[3:6])
+        self._eta_prev = q[-1, 3:6].copy()
+        t = self.dt * np.arange(n_steps + 1)
+        return MujocoResult(q=q, max_rotor_speed_deviation=dev, t=t, rotor_speed=speed)
