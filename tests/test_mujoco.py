@@ -107,7 +107,7 @@ def test_mjcf_structure_and_options():
 
 
 def test_free_joint_velocity_convention():
-    """MuJoCo's free joint: linear velocity in the world frame, angular velocity in the body frame."""
+    """MuJoCo's free joint: linear velocity in the world frame, angular velocity in body axes."""
     v = skewed_hexa()
     plant = fm.MujocoPlant(v, dt=0.01)
     eta = np.array([0.3, -0.4, 2.5])
@@ -164,11 +164,12 @@ def test_angles_are_continuous_across_pi(sequence):
     assert np.max(np.abs(np.diff(eta, axis=0))) < 0.2  # 10 rad/s * 10 ms = 0.1 rad per step
     assert np.ptp(eta) > 2 * np.pi  # it went round more than once
     omega_out = np.einsum("nij,nj->ni", fr.w_matrix(eta, sequence=sequence), r.q[:, 9:12])
-    np.testing.assert_allclose(omega_out, np.broadcast_to(omega, omega_out.shape), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(omega_out, np.tile(omega, (n + 1, 1)), rtol=0, atol=1e-9)
     expected = fr.rotation_matrix(eta0, sequence=sequence)[None] @ np.array(
         [[[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]] for a in 10.0 * r.t]
     )
-    np.testing.assert_allclose(fr.rotation_matrix(eta, sequence=sequence), expected, rtol=0, atol=1e-9)
+    rot = fr.rotation_matrix(eta, sequence=sequence)
+    np.testing.assert_allclose(rot, expected, rtol=0, atol=1e-9)
 
 
 # --------------------------------------------------------------------------- physics
@@ -240,8 +241,9 @@ def _newton_euler_reference(v, q0, u, t_eval, *, gyro=True, u_dot=None):
     x0 = np.concatenate(
         [q0[0:3], q0[6:9], fr.rotation_matrix(eta0).ravel(), fr.w_matrix(eta0) @ q0[9:12]]
     )
-    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), x0, method="DOP853", rtol=1e-13, atol=1e-13,
-                    t_eval=t_eval)
+    sol = solve_ivp(
+        rhs, (t_eval[0], t_eval[-1]), x0, method="DOP853", rtol=1e-13, atol=1e-13, t_eval=t_eval
+    )
     x = sol.y.T
     return x[:, 0:3], x[:, 6:15].reshape(-1, 3, 3), x[:, 3:6], x[:, 15:18]
 
@@ -350,6 +352,22 @@ def test_substeps_keep_the_hold_and_refine_the_integration():
 def test_bad_construction_raises(kwargs, name):
     with pytest.raises(ValueError, match=name):
         fm.MujocoPlant(fr.Vehicle.preset("paper"), **kwargs)
+
+
+def test_vehicle_without_rotor_inertia_is_refused():
+    # A spinning rotor body needs an axial inertia; Jr = 0 is valid for our models but not here.
+    p = fr.Vehicle.preset("paper")
+    v = fr.Vehicle(
+        mass=p.mass,
+        inertia=p.inertia,
+        rotors=p.rotors,
+        k_thrust=p.k_thrust,
+        k_drag=p.k_drag,
+        rotor_inertia=0.0,
+        gravity=p.gravity,
+    )
+    with pytest.raises(ValueError, match="rotor_inertia"):
+        fm.MujocoPlant(v, dt=0.01)
 
 
 def test_bad_build_mjcf_raises():

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Sequence
 
-from . import __version__
+from . import __version__, reproduce
 from .metrics import BLOCKS
 from .paper import DURATION, model_vs_model
 from .vehicle import PRESETS, Vehicle
@@ -58,6 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim.add_argument("--sequence", default="zyx")
     sim.add_argument("--json", action="store_true", help="print JSON instead of a table")
     sim.set_defaults(func=_simulate)
+
+    reproduce.add_subparser(sub)
 
     args = parser.parse_args(argv)
     try:

@@ -85,10 +85,7 @@ from scipy.spatial.transform import Rotation
 
 __all__ = ["MujocoPlant", "MujocoResult", "build_mjcf", "composite_inertia"]
 
-_SEQUENCES = (
-    "xyz", "xzy", "yxz", "yzx", "zxy", "zyx",
-    "xyx", "xzx", "yxy", "yzy", "zxz", "zyz",
-)
+_SEQUENCES = ("xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz")
 # Rotor servo gains in units of the MuJoCo step h: kv = _SERVO_DAMPING Jr / h,
 # kp = _SERVO_STIFFNESS Jr / h^2 (a double pole at -1/h).
 _SERVO_DAMPING = 2.0
@@ -152,11 +149,17 @@ class _Params:
         inertia = np.array(vehicle.inertia, dtype=float)
         if inertia.shape != (3, 3):
             raise _invalid_shape("vehicle.inertia", "(3, 3)", inertia.shape)
-        if not np.all(np.isfinite(inertia)) or not np.allclose(inertia, inertia.T, rtol=0, atol=1e-15):
-            raise _invalid("vehicle.inertia", "a finite symmetric matrix (kg m^2)", inertia.tolist())
+        if not np.all(np.isfinite(inertia)) or not np.allclose(
+            inertia, inertia.T, rtol=0, atol=1e-15
+        ):
+            raise _invalid(
+                "vehicle.inertia", "a finite symmetric matrix (kg m^2)", inertia.tolist()
+            )
         inertia = 0.5 * (inertia + inertia.T)
         if np.linalg.eigvalsh(inertia).min() <= 0.0:
-            raise _invalid("vehicle.inertia", "a positive-definite matrix (kg m^2)", inertia.tolist())
+            raise _invalid(
+                "vehicle.inertia", "a positive-definite matrix (kg m^2)", inertia.tolist()
+            )
         rotors = list(vehicle.rotors)
         if not rotors:
             raise _invalid("vehicle.rotors", "at least one rotor", "none")
@@ -173,7 +176,9 @@ class _Params:
             raise _invalid("vehicle.k_drag", "a finite number >= 0 (N m s^2)", vehicle.k_drag)
         # A spinning rotor body needs an inertia about its hinge.
         rotor_inertia = _positive_finite(
-            "vehicle.rotor_inertia", vehicle.rotor_inertia, "kg m^2 (the MuJoCo model spins a rotor body)"
+            "vehicle.rotor_inertia",
+            vehicle.rotor_inertia,
+            "kg m^2 (the MuJoCo model spins a rotor body)",
         )
         gravity = float(vehicle.gravity)
         if not math.isfinite(gravity):
@@ -202,8 +207,8 @@ def _split_inertia(par: _Params, rotor_mass: float) -> _FrameInertial:
 
     With rotor bodies of mass ``m_r`` and inertia ``diag(It, It, Jr)`` at ``r_i``:
     ``m_f = m - n m_r``, ``c_f = -m_r sum r_i / m_f`` (composite centre of mass at the origin) and
-    ``J_f = J - sum_i [diag(It, It, Jr) + m_r (|r_i|^2 I - r_i r_i^T)] - m_f (|c_f|^2 I - c_f c_f^T)``
-    about ``c_f``.
+    ``J_f = J - sum_i [diag(It, It, Jr) + m_r (|r_i|^2 I - r_i r_i^T)]
+    - m_f (|c_f|^2 I - c_f c_f^T)`` about ``c_f``.
     """
     n = par.n_rotors
     jr = par.rotor_inertia
@@ -221,7 +226,7 @@ def _split_inertia(par: _Params, rotor_mass: float) -> _FrameInertial:
     frame_inertia = 0.5 * (frame_inertia + frame_inertia.T)
     # MuJoCo wants a physical inertia: positive principal moments obeying A + B >= C.
     lam = np.linalg.eigvalsh(frame_inertia)
-    if lam.min() <= 0.0 or lam[0] + lam[1] < lam[2] * (1.0 + 1e-9):
+    if lam.min() <= 0.0 or lam[0] + lam[1] < lam[2]:
         raise _invalid(
             "rotor_mass",
             "a rotor mass small enough that the frame body keeps a physical inertia "
@@ -277,7 +282,8 @@ def build_mjcf(vehicle: Any, *, dt: float, rotor_mass: float | None = None) -> s
         '      <freejoint name="root"/>',
         f'      <inertial pos="{_vec(fi.frame_com)}" mass="{_fmt(fi.frame_mass)}"'
         f' fullinertia="{_vec(full)}"/>',
-        f'      <geom name="hub" type="sphere" size="{_fmt(0.25 * disc)}" {vis} rgba="0.3 0.3 0.3 1"/>',
+        f'      <geom name="hub" type="sphere" size="{_fmt(0.25 * disc)}" {vis}'
+        ' rgba="0.3 0.3 0.3 1"/>',
     ]
     for i, (r, s) in enumerate(zip(par.positions, par.spins)):
         rgba = "0.2 0.4 0.9 0.6" if s > 0 else "0.9 0.3 0.2 0.6"
@@ -433,13 +439,13 @@ class MujocoPlant:
         return arr
 
     def _ctrl(self, u: np.ndarray) -> np.ndarray:
-        """Controls for rotor speeds ``u`` (..., n): ``[u^2, s b u^2, s u, s u]`` (see build_mjcf)."""
+        """Controls for rotor speeds ``u`` (..., n): ``[u^2, s b u^2, s u, s u]``."""
         s = self._par.spins
         u2 = u * u
         return np.concatenate([u2, s * self._par.k_drag * u2, s * u, s * u], axis=-1)
 
     def _w(self, eta: np.ndarray) -> np.ndarray:
-        """``W(eta)`` (..., 3, 3) of the plant's sequence, from the package (DESIGN.md section 1)."""
+        """``W(eta)`` (..., 3, 3) of the plant's sequence, from the package (DESIGN.md 1)."""
         from . import w_matrix
 
         return np.asarray(w_matrix(np.ascontiguousarray(eta, dtype=float), sequence=self.sequence))
@@ -473,14 +479,15 @@ class MujocoPlant:
         self._eta_prev = eta.copy()
 
     def _euler_branches(self, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Both Euler-angle sets ``eta`` (..., 3) of unit quaternions ``quat`` (..., 4) (w, x, y, z)."""
+        """Both Euler-angle sets ``eta`` (..., 3) of unit quaternions ``quat`` (..., 4), wxyz."""
         seq = self.sequence
         with warnings.catch_warnings():
             # At the singularity scipy warns and picks eta1 = 0 (only eta1 + eta3 or eta3 - eta1
             # is defined there); that is the best possible answer.
             warnings.filterwarnings("ignore", message=".*[Gg]imbal lock.*")
             ang = Rotation.from_quat(quat[..., [1, 2, 3, 0]]).as_euler(seq.upper())
-        eta = ang[..., ::-1]  # scipy: R = R_a(ang0) R_b(ang1) R_c(ang2); ours: eta = (ang2, ang1, ang0)
+        # scipy's intrinsic angles: R = R_a(ang0) R_b(ang1) R_c(ang2), so eta = (ang2, ang1, ang0).
+        eta = ang[..., ::-1]
         alt = eta.copy()
         alt[..., 0] += np.pi
         alt[..., 2] += np.pi
@@ -514,7 +521,7 @@ class MujocoPlant:
         return self.state()
 
     def step(self, u: Any) -> np.ndarray:
-        """Advance one sample ``dt`` with rotor speeds ``u`` (n_rotors,) rad/s held; returns ``q``."""
+        """Advance one sample ``dt`` holding rotor speeds ``u`` (n_rotors,) rad/s; return ``q``."""
         if self._eta_prev is None:
             raise RuntimeError("MujocoPlant.step: call reset(q0, u0) first")
         u = self._check_u("u", u, (self.n_rotors,))
@@ -522,7 +529,8 @@ class MujocoPlant:
         d.ctrl[:] = self._ctrl(u)
         mujoco.mj_step(self.model, d, nstep=self.substeps)
         speed = self._par.spins * d.qvel[self._hinge_dof]
-        self.max_rotor_speed_deviation = max(self.max_rotor_speed_deviation, self._deviation(u, speed))
+        dev = self._deviation(u, speed)
+        self.max_rotor_speed_deviation = max(self.max_rotor_speed_deviation, dev)
         return self.state()
 
     def state(self) -> np.ndarray:
@@ -547,7 +555,7 @@ class MujocoPlant:
 
     # ---------------------------------------------------------------- open loop
     def rollout(self, q0: Any, u: Any) -> MujocoResult:
-        """Simulate from ``q0`` (12,) under rotor speeds ``u`` (N, n_rotors) rad/s, each held over ``dt``.
+        """Simulate from ``q0`` (12,) under speeds ``u`` (N, n_rotors) rad/s, each held over ``dt``.
 
         The rotors start at ``u[0]`` (at rest when ``N = 0``). Returns the ``N + 1`` canonical
         states at ``t = k dt`` and the worst rotor-speed deviation; leaves the plant at the
