@@ -110,6 +110,20 @@ def model_vs_model(s: Settings) -> tuple[dict[str, Any], dict[str, dict[str, np.
     return table, trajectories
 
 
+def scenario_summary(q: np.ndarray, dt: float, sequence: str) -> dict[str, Any]:
+    """Where the N-E trajectory ends and how close it comes to the Euler singularity."""
+    from .kinematics import singularity_distance
+
+    dist = singularity_distance(q[:, 3:6], sequence)
+    i = int(np.argmin(dist))
+    return {
+        "final_q": q[-1].tolist(),
+        "min_singularity_distance": float(dist[i]),
+        "min_singularity_time": i * dt,
+        "max_abs_eta": np.max(np.abs(q[:, 3:6]), axis=0).tolist(),
+    }
+
+
 def fit_slope(dts: list[float], errs: list[float], floor: float) -> float | None:
     """Least-squares slope of log(err) against log(dt) over the ``SLOPE_POINTS`` smallest steps
     whose error is above ``floor`` (the asymptotic regime, clear of round-off)."""
@@ -259,10 +273,12 @@ def claims(results: dict[str, Any]) -> list[Claim]:
         bad = []
         for scheme, slopes in ss["slope"].items():
             for blk, sl in slopes.items():
-                if sl is None or sl < ORDERS[scheme] - 0.3:
-                    bad.append(f"{scheme}/{blk}: {sl}")
+                # None: fewer than two steps above the round-off floor, i.e. r-E-L and N-E agree to
+                # round-off at (nearly) every step: nothing left to fall.
+                if sl is not None and sl < ORDERS[scheme] - 0.3:
+                    bad.append(f"{scheme}/{blk}: {sl:.2f}")
         detail = "; ".join(
-            f"{sc}: " + ", ".join(f"{bl} {v:.2f}" if v is not None else f"{bl} n/a" for bl, v in sl.items())
+            f"{sc}: " + ", ".join(f"{bl} {v:.2f}" if v is not None else f"{bl} at round-off" for bl, v in sl.items())
             for sc, sl in ss["slope"].items()
         )
         out.append(Claim(
@@ -369,7 +385,10 @@ def write_report(out: Path, results: dict[str, Any], figures: list[str]) -> None
         "and how each error scales with the step. With these parameters the paper's inputs (a constant "
         "roll and pitch torque imbalance of about 2.8e-4 N m) make the vehicle tumble over the 60 s "
         "(roll reaches about -17 rad), so E-L's error here is far larger in absolute terms than the paper's "
-        "1.853 m; the paper's vehicle must have had much larger inertia or smaller arm.".format(
+        "1.853 m; the paper's vehicle must have had much larger inertia or smaller arm. The N-E trajectory comes "
+        "within {dmin:.3f} rad of the pitch singularity (at t = {tmin:.2f} s) without reaching it; near its "
+        "closest approach the Euler-angle rates, and their errors, peak.".format(
+            dmin=r["scenario"]["min_singularity_distance"], tmin=r["scenario"]["min_singularity_time"],
             mass=veh["mass"], jdiag=tuple(float(x) for x in np.diag(np.array(veh["inertia"]))), k=veh["k_thrust"], b=veh["k_drag"],
             jr=veh["rotor_inertia"],
         ),
@@ -408,7 +427,7 @@ def write_report(out: Path, results: dict[str, Any], figures: list[str]) -> None
             spread = max(ss["el_spread"][scheme].values())
             L.append(
                 f"| {scheme} | {ORDERS[scheme]} | "
-                + " | ".join("n/a" if sl[b] is None else f"{sl[b]:.2f}" for b in BLOCKS)
+                + " | ".join("round-off" if sl[b] is None else f"{sl[b]:.2f}" for b in BLOCKS)
                 + f" | {100 * spread:.2f}% |"
             )
         L += ["", "RMSE_eta [rad] of r-E-L / E-L against N-E:", "",
@@ -649,6 +668,7 @@ def run(out: Path, preset: str = "paper", quick: bool = False, progress: bool = 
         "published": PUBLISHED,
     }
     results["model_vs_model"], trajectories = model_vs_model(s)
+    results["scenario"] = scenario_summary(trajectories["0.001"]["ne"], 0.001, s.sequence)
     bar.update()
     results["step_study"] = step_study(s)
     bar.update()

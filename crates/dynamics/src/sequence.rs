@@ -356,6 +356,29 @@ mod tests {
         }
     }
 
+    /// Pins the convention: `R = R_a(eta3) R_b(eta2) R_c(eta1)` built from nalgebra's axis
+    /// rotations, for every sequence, at a grid of angles covering all quadrants.
+    #[test]
+    fn rotation_is_the_intrinsic_product() {
+        use nalgebra::{Rotation3, Unit};
+        let axis = |k: usize| Unit::new_unchecked(unit(k));
+        let grid = [-3.0, -1.7, -0.4, 0.0, 0.9, 2.2, 3.1];
+        for seq in EulerSequence::ALL {
+            let [a, b, c] = seq.axes();
+            for &e1 in &grid {
+                for &e2 in &grid {
+                    for &e3 in &grid {
+                        let expected = Rotation3::from_axis_angle(&axis(a), e3)
+                            * Rotation3::from_axis_angle(&axis(b), e2)
+                            * Rotation3::from_axis_angle(&axis(c), e1);
+                        let r = seq.rotation(&Vector3::new(e1, e2, e3));
+                        assert_relative_eq!(r, *expected.matrix(), epsilon = 1e-14);
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn names_round_trip() {
         for seq in EulerSequence::ALL {
