@@ -26,16 +26,27 @@ fn sequence(s: &str) -> CoreResult<EulerSequence> {
     Ok(s.parse()?)
 }
 
-/// Row-major flattening of matrices.
-fn matrices_out<'py>(
+/// Evaluates `per_eta` (returning `K` matrices) at every row of `eta` (M, 3) and returns them
+/// row-major with shape `(M, 3, 3)` (`K = 1`) or `(M, K, 3, 3)`.
+fn matrices<'py, const K: usize>(
     py: Python<'py>,
-    ms: impl Iterator<Item = Matrix3<f64>>,
-    shape: Vec<usize>,
+    eta: &PyReadonlyArray2<'py, f64>,
+    sequence: &str,
+    per_eta: impl Fn(EulerSequence, &Vector3<f64>) -> [Matrix3<f64>; K],
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    let mut out = Vec::new();
-    for m in ms {
-        out.extend(m.transpose().iter());
+    let seq = self::sequence(sequence)?;
+    let e = vectors(eta, "eta")?;
+    let mut out = Vec::with_capacity(e.len() * K * 9);
+    for x in &e {
+        for m in per_eta(seq, x) {
+            out.extend(m.transpose().iter());
+        }
     }
+    let shape = if K == 1 {
+        vec![e.len(), 3, 3]
+    } else {
+        vec![e.len(), K, 3, 3]
+    };
     out.into_pyarray(py).reshape(shape)
 }
 
@@ -46,10 +57,7 @@ pub fn rotation_matrix<'py>(
     eta: PyReadonlyArray2<'py, f64>,
     sequence: &str,
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    let seq = self::sequence(sequence)?;
-    let e = vectors(&eta, "eta")?;
-    let m = e.len();
-    matrices_out(py, e.iter().map(|x| seq.rotation(x)), vec![m, 3, 3])
+    matrices(py, &eta, sequence, |seq, x| [seq.rotation(x)])
 }
 
 /// `W(eta)` for `eta` (M, 3) -> (M, 3, 3).
@@ -59,10 +67,7 @@ pub fn w_matrix<'py>(
     eta: PyReadonlyArray2<'py, f64>,
     sequence: &str,
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    let seq = self::sequence(sequence)?;
-    let e = vectors(&eta, "eta")?;
-    let m = e.len();
-    matrices_out(py, e.iter().map(|x| seq.w_matrix(x)), vec![m, 3, 3])
+    matrices(py, &eta, sequence, |seq, x| [seq.w_matrix(x)])
 }
 
 /// `dW/deta_k` for `eta` (M, 3) -> (M, 3, 3, 3), index `[m, k]` is `dW/deta_{k+1}`.
@@ -72,14 +77,7 @@ pub fn w_partials<'py>(
     eta: PyReadonlyArray2<'py, f64>,
     sequence: &str,
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    let seq = self::sequence(sequence)?;
-    let e = vectors(&eta, "eta")?;
-    let m = e.len();
-    matrices_out(
-        py,
-        e.iter().flat_map(|x| seq.w_partials(x)),
-        vec![m, 3, 3, 3],
-    )
+    matrices(py, &eta, sequence, |seq, x| seq.w_partials(x))
 }
 
 /// Distance of the middle angle from its singular value, rad: `eta` (M, 3) -> (M,).
