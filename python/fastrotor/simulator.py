@@ -205,6 +205,8 @@ class Simulator:
         single = x0.ndim == 1
         if x0.shape[-1:] != (12,) or x0.ndim not in (1, 2):
             raise _checks.shape_error("q0", "(12,) or (B, 12)", x0)
+        if not np.isfinite(x0).all():
+            raise ValueError(f"q0 must be finite, got {x0[~np.isfinite(x0)][0]} at q0{np.argwhere(~np.isfinite(x0))[0].tolist()}")
         x0 = np.ascontiguousarray(x0.reshape(-1, 12))
         batch = x0.shape[0]
         n = self.vehicle.n_rotors

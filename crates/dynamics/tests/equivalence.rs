@@ -1,0 +1,318 @@
+//! r-E-L and N-E are the same dynamics (DESIGN.md section 3), through the public API; and a
+//! trajectory is the same bits alone, inside a batch and on any number of threads.
+//!
+//! Equivalence norm: the canonical derivative has four blocks of different units (`p_dot`,
+//! `eta_dot`, `p_ddot`, `eta_ddot`); per state and per block,
+//! `max|a - b| <= 1e-10 (max|a| + max|b|)`.
+
+use fastrotor_dynamics::nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector4};
+use fastrotor_dynamics::{
+    Error, EulerSequence, HeldBatch, ModelKind, ModelOptions, Rotor, Scheme, Shared, SimConfig,
+    Simulator, Sinusoid, State, Vehicle,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const RTOL: f64 = 1e-10;
+const MARGIN: f64 = 0.1;
+
+/// `J = Q diag(d) Q^T`, `Q` a random rotation, `d` in `[scale, 2 scale]`; exactly symmetric.
+fn random_spd(rng: &mut ChaCha8Rng, scale: f64) -> Matrix3<f64> {
+    let v = Vector4::from_fn(|_, _| rng.random_range(-1.0..1.0));
+    let q = UnitQuaternion::from_quaternion(v.into())
+        .to_rotation_matrix()
+        .into_inner();
+    let d = Vector3::from_fn(|_, _| scale * rng.random_range(1.0..2.0));
+    let j = q * Matrix3::from_diagonal(&d) * q.transpose();
+    (j + j.transpose()) * 0.5
+}
+
+/// 3-8 rotors at random distinct positions with random spins; random parameters.
+fn random_vehicle(rng: &mut ChaCha8Rng) -> Vehicle {
+    let n = rng.random_range(3..=8usize);
+    let mut rotors: Vec<Rotor> = Vec::new();
+    while rotors.len() < n {
+        let p = Vector3::new(
+            rng.random_range(-0.4..0.4),
+            rng.random_range(-0.4..0.4),
+            rng.random_range(-0.1..0.1),
+        );
+        if rotors.iter().all(|r| (r.position - p).norm() > 0.02) {
+            let spin = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            rotors.push(Rotor::new(p, spin));
+        }
+    }
+    let scale = rng.random_range(0.005..0.05);
+    let v = Vehicle {
+        mass: rng.random_range(0.3..3.0),
+        inertia: random_spd(rng, scale),
+        rotors,
+        k_thrust: rng.random_range(1e-6..2e-5),
+        k_drag: rng.random_range(0.0..5e-7),
+        rotor_inertia: rng.random_range(1e-6..1e-4),
+        gravity: 9.81,
+    };
+    let off_diagonal = (v.inertia - Matrix3::from_diagonal(&v.inertia.diagonal())).amax();
+    assert!(
+        off_diagonal > 1e-4 * v.inertia.amax(),
+        "inertia must not be diagonal"
+    );
+    v.validate().unwrap();
+    v
+}
+
+/// A random state whose middle angle is at least `MARGIN` from its singular value.
+fn random_state(rng: &mut ChaCha8Rng, seq: EulerSequence) -> State {
+    let tau = std::f64::consts::TAU;
+    let eta2 = loop {
+        let e = rng.random_range(-tau..tau);
+        let m = if seq.is_proper() { e.sin() } else { e.cos() };
+        if m.abs() >= MARGIN.sin() {
+            break e;
+        }
+    };
+    let mut q = State::zeros();
+    for i in 0..3 {
+        q[i] = rng.random_range(-10.0..10.0);
+        q[6 + i] = rng.random_range(-5.0..5.0);
+        q[9 + i] = rng.random_range(-3.0..3.0);
+    }
+    q[3] = rng.random_range(-tau..tau);
+    q[4] = eta2;
+    q[5] = rng.random_range(-tau..tau);
+    q
+}
+
+/// The worst over the four blocks of `max|a - b| / (max|a| + max|b|)`.
+fn block_error(a: &State, b: &State) -> f64 {
+    (0..4)
+        .map(|k| {
+            let (x, y) = (a.fixed_rows::<3>(3 * k), b.fixed_rows::<3>(3 * k));
+            let den = x.amax() + y.amax();
+            if den == 0.0 {
+                0.0
+            } else {
+                (x - y).amax() / den
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+fn simulator(vehicle: &Vehicle, model: ModelKind, options: ModelOptions) -> Simulator {
+    let config = SimConfig {
+        model,
+        options,
+        ..SimConfig::default()
+    };
+    Simulator::new(vehicle.clone(), config).unwrap()
+}
+
+#[test]
+fn rel_equals_ne_at_random_states_for_all_sequences() {
+    const VEHICLES: usize = 10;
+    const STATES: usize = 50; // x 4 option sets x 10 vehicles = 2,000 states per sequence
+    let mut overall: f64 = 0.0;
+    for (s, seq) in EulerSequence::ALL.into_iter().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1000 + s as u64);
+        let mut worst: f64 = 0.0;
+        let mut checked = 0;
+        for _ in 0..VEHICLES {
+            let veh = random_vehicle(&mut rng);
+            let n = veh.n_rotors();
+            for (gyroscopic, rotor_acceleration) in
+                [(true, false), (false, false), (true, true), (false, true)]
+            {
+                let options = ModelOptions {
+                    sequence: seq,
+                    gyroscopic,
+                    rotor_acceleration,
+                };
+                let ne = simulator(&veh, ModelKind::NewtonEuler, options);
+                let rel = simulator(&veh, ModelKind::RevisedEulerLagrange, options);
+                let el = simulator(&veh, ModelKind::EulerLagrange, options);
+                for _ in 0..STATES {
+                    let q = random_state(&mut rng, seq);
+                    let u: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..900.0)).collect();
+                    let ud: Vec<f64> = (0..n).map(|_| rng.random_range(-2000.0..2000.0)).collect();
+                    let a = ne.derivative(&q, &u, Some(&ud)).unwrap();
+                    let b = rel.derivative(&q, &u, Some(&ud)).unwrap();
+                    assert!(a.iter().chain(b.iter()).all(|x| x.is_finite()));
+                    worst = worst.max(block_error(&a, &b));
+                    checked += 1;
+                    // The literature model is different dynamics at a generic state.
+                    let c = el.derivative(&q, &u, Some(&ud)).unwrap();
+                    assert!(
+                        block_error(&c, &b) > 1e-6,
+                        "{seq}: E-L equals r-E-L at {q:?}"
+                    );
+                }
+            }
+        }
+        assert!(checked >= 2000);
+        assert!(
+            worst <= RTOL,
+            "{seq}: worst N-E vs r-E-L block error {worst:e}"
+        );
+        overall = overall.max(worst);
+    }
+    println!("worst N-E vs r-E-L block-relative difference: {overall:e}");
+}
+
+#[test]
+fn gyroscopic_and_rotor_acceleration_options_are_live() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let veh = random_vehicle(&mut rng);
+    let n = veh.n_rotors();
+    let q = random_state(&mut rng, EulerSequence::Zyx);
+    let u: Vec<f64> = (0..n).map(|_| rng.random_range(100.0..900.0)).collect();
+    let ud: Vec<f64> = (0..n).map(|_| rng.random_range(-2000.0..2000.0)).collect();
+    for model in ModelKind::ALL {
+        let d = |gyroscopic, rotor_acceleration| {
+            let options = ModelOptions {
+                sequence: EulerSequence::Zyx,
+                gyroscopic,
+                rotor_acceleration,
+            };
+            simulator(&veh, model, options)
+                .derivative(&q, &u, Some(&ud))
+                .unwrap()
+        };
+        assert!(block_error(&d(true, false), &d(false, false)) > 1e-9);
+        assert!(block_error(&d(true, true), &d(true, false)) > 1e-9);
+    }
+}
+
+fn tumbling_states(batch: usize, rng: &mut ChaCha8Rng) -> Vec<State> {
+    (0..batch)
+        .map(|_| {
+            let mut q = State::zeros();
+            for i in 0..3 {
+                q[i] = rng.random_range(-1.0..1.0);
+                q[3 + i] = rng.random_range(-0.5..0.5);
+                q[6 + i] = rng.random_range(-1.0..1.0);
+                q[9 + i] = rng.random_range(-1.0..1.0);
+            }
+            q
+        })
+        .collect()
+}
+
+fn full_inertia_paper() -> Vehicle {
+    Vehicle {
+        inertia: Matrix3::new(
+            0.0131, 0.0012, -0.0008, 0.0012, 0.0150, 0.0010, -0.0008, 0.0010, 0.0234,
+        ),
+        ..Vehicle::paper()
+    }
+}
+
+#[test]
+fn batch_equals_single_and_threads_do_not_matter() {
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let (batch, steps, n) = (9usize, 120usize, 4usize);
+    let q0 = tumbling_states(batch, &mut rng);
+    let held: Vec<f64> = (0..batch * steps * n)
+        .map(|_| 476.0 + rng.random_range(-30.0..30.0))
+        .collect();
+    let sinusoid = Sinusoid::new(
+        vec![470.0, 480.0, 475.0, 478.0],
+        vec![20.0, 15.0, 10.0, 5.0],
+        vec![3.0, 2.0, 5.0, 1.5],
+        vec![0.0, 1.0, 2.0, 3.0],
+    )
+    .unwrap();
+    let per = (steps + 1) * 12;
+    for model in ModelKind::ALL {
+        for scheme in [Scheme::Ode1, Scheme::Ode3, Scheme::Ode5] {
+            let config = SimConfig {
+                model,
+                scheme,
+                dt: 0.01,
+                ..SimConfig::default()
+            };
+            let sim = Simulator::new(full_inertia_paper(), config).unwrap();
+
+            let inputs = HeldBatch::new(&held, batch, steps, n).unwrap();
+            let (one, outcomes) = sim.rollout_batch(&q0, &inputs, steps, Some(1)).unwrap();
+            assert!(outcomes.iter().all(|r| r.is_ok()));
+            let (two, _) = sim.rollout_batch(&q0, &inputs, steps, Some(2)).unwrap();
+            let (global, _) = sim.rollout_batch(&q0, &inputs, steps, None).unwrap();
+            assert_eq!(one.len(), batch * per);
+            assert!(one == two, "{model} {scheme:?}: 1 vs 2 threads differ");
+            assert!(
+                one == global,
+                "{model} {scheme:?}: 1 thread vs the global pool differ"
+            );
+            for b in 0..batch {
+                let alone = sim
+                    .rollout(&q0[b], &inputs_of(&held, b, steps, n), steps)
+                    .unwrap();
+                assert!(
+                    alone[..] == one[b * per..(b + 1) * per],
+                    "{model} {scheme:?}: trajectory {b} differs alone and in the batch"
+                );
+            }
+
+            let (one, _) = sim
+                .rollout_batch(&q0, &Shared(sinusoid.clone()), steps, Some(1))
+                .unwrap();
+            let (two, _) = sim
+                .rollout_batch(&q0, &Shared(sinusoid.clone()), steps, Some(2))
+                .unwrap();
+            assert!(one == two);
+            for b in 0..batch {
+                let alone = sim.rollout(&q0[b], &sinusoid, steps).unwrap();
+                assert!(alone[..] == one[b * per..(b + 1) * per]);
+            }
+            // A sub-batch gives the same trajectories as the full batch.
+            let (head, _) = sim
+                .rollout_batch(&q0[..3], &Shared(sinusoid.clone()), steps, Some(2))
+                .unwrap();
+            assert!(head[..] == one[..3 * per]);
+            // Drones differ: the batch is not one trajectory copied.
+            assert!(one[..per] != one[per..2 * per]);
+        }
+    }
+}
+
+fn inputs_of(held: &[f64], b: usize, steps: usize, n: usize) -> fastrotor_dynamics::HeldSpeeds<'_> {
+    fastrotor_dynamics::HeldSpeeds::new(&held[b * steps * n..(b + 1) * steps * n], n).unwrap()
+}
+
+#[test]
+fn a_failing_trajectory_is_reported_and_the_others_are_untouched() {
+    // zyx, pitch rate 5 rad/s about a principal axis, no torque and no gravity: theta = 5 t
+    // crosses pi/2 at t = 0.314 s; step 32 is the first sample past it.
+    let veh = Vehicle {
+        gravity: 0.0,
+        ..Vehicle::paper()
+    };
+    let config = SimConfig {
+        scheme: Scheme::Ode4,
+        ..SimConfig::default()
+    };
+    let sim = Simulator::new(veh, config).unwrap();
+    let mut q0 = vec![State::zeros(); 3];
+    q0[1][10] = 5.0;
+    let steps = 50;
+    let zeros = vec![0.0; 3 * steps * 4];
+    let inputs = HeldBatch::new(&zeros, 3, steps, 4).unwrap();
+    for threads in [Some(1), Some(2)] {
+        let (out, outcomes) = sim.rollout_batch(&q0, &inputs, steps, threads).unwrap();
+        assert!(outcomes[0].is_ok() && outcomes[2].is_ok());
+        match &outcomes[1] {
+            Err(Error::Singularity {
+                trajectory, step, ..
+            }) => assert_eq!((*trajectory, *step), (1, 32)),
+            other => panic!("expected a singularity, got {other:?}"),
+        }
+        let per = (steps + 1) * 12;
+        let t1 = &out[per..2 * per];
+        assert!(t1[..32 * 12].iter().all(|x| x.is_finite()));
+        assert!(t1[32 * 12..].iter().all(|x| x.is_nan()));
+        assert!(out[..per]
+            .iter()
+            .chain(&out[2 * per..])
+            .all(|x| x.is_finite()));
+    }
+}
