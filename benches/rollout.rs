@@ -1,35 +1,143 @@
-//! Criterion benchmarks: batched rollouts of the paper vehicle.
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use fastrotor_dynamics::{
-    ModelKind, Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Vehicle,
-};
+//! Criterion benchmarks (`cargo bench`): the derivative of each model, one step of each scheme,
+//! and batched rollouts of the paper vehicle for B in {1, 64, 1024, 8192}, with throughput in
+//! steps per second (criterion's "elements/s"). Each bench is kept short (small samples, short
+//! measurement); `benches/peers.py` makes the comparison with other simulators.
+use std::time::Duration;
 
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use fastrotor_dynamics::rollout::Kernel;
+use fastrotor_dynamics::scheme::{ODE1, ODE2, ODE3, ODE4, ODE5};
+use fastrotor_dynamics::{
+    EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, Record, RevisedEulerLagrange,
+    Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Tableau, Vehicle,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_states(n: usize) -> Vec<State> {
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    (0..n)
+        .map(|_| State::from_fn(|i, _| rng.random_range(-0.3..0.3) * if i < 6 { 1.0 } else { 2.0 }))
+        .collect()
+}
+
+/// The reference right-hand side of each model (scalar, `models/*.rs`).
+fn derivative(c: &mut Criterion) {
+    let veh = Vehicle::paper();
+    let body = veh.body().unwrap();
+    let drive = veh.mixer().unwrap().drive(|i| 470.0 + i as f64);
+    let opts = ModelOptions::default();
+    let xs = random_states(256);
+    let mut group = c.benchmark_group("derivative");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(1))
+        .warm_up_time(Duration::from_millis(300));
+    group.throughput(Throughput::Elements(xs.len() as u64));
+    fn bench<M: Model>(
+        g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+        m: M,
+        xs: &[State],
+        d: &fastrotor_dynamics::Drive,
+    ) {
+        g.bench_function(M::KIND.name(), |b| {
+            b.iter(|| {
+                xs.iter().fold(0.0, |acc, x| {
+                    acc + m.derivative(std::hint::black_box(x), d)[11]
+                })
+            })
+        });
+    }
+    bench(&mut group, NewtonEuler::new(body, opts), &xs, &drive);
+    bench(&mut group, EulerLagrange::new(body, opts), &xs, &drive);
+    bench(
+        &mut group,
+        RevisedEulerLagrange::new(body, opts),
+        &xs,
+        &drive,
+    );
+    group.finish();
+}
+
+/// One reference step of each scheme (N-E, scalar).
+fn step(c: &mut Criterion) {
+    let veh = Vehicle::paper();
+    let ne = NewtonEuler::new(veh.body().unwrap(), ModelOptions::default());
+    let mixer = veh.mixer().unwrap();
+    let x = ne.native_from_q(&random_states(1)[0]);
+    let mut group = c.benchmark_group("step_ne");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(1))
+        .warm_up_time(Duration::from_millis(300));
+    group.throughput(Throughput::Elements(1));
+    fn bench<const S: usize>(
+        g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+        t: &Tableau<S>,
+        ne: &NewtonEuler,
+        mixer: &fastrotor_dynamics::Mixer,
+        x: &State,
+    ) {
+        let u = Sinusoid::paper();
+        g.bench_function(t.name, |b| {
+            b.iter(|| {
+                t.step(0.0, 0.01, std::hint::black_box(x), |ts, xs| {
+                    ne.derivative(
+                        xs,
+                        &mixer.drive(|i| fastrotor_dynamics::RotorInput::speed(&u, i, 0, ts)),
+                    )
+                })
+            })
+        });
+    }
+    bench(&mut group, &ODE1, &ne, &mixer, &x);
+    bench(&mut group, &ODE2, &ne, &mixer, &x);
+    bench(&mut group, &ODE3, &ne, &mixer, &x);
+    bench(&mut group, &ODE4, &ne, &mixer, &x);
+    bench(&mut group, &ODE5, &ne, &mixer, &x);
+    group.finish();
+}
+
+/// Batched `ode4` rollouts, trajectories stored, on the best kernel (and the reference path
+/// for comparison).
 fn rollout(c: &mut Criterion) {
-    let steps = 1000;
+    let steps = 200;
     let mut group = c.benchmark_group("rollout_ode4");
-    group.sample_size(10);
-    for model in ModelKind::ALL {
-        for batch in [1usize, 64, 1024] {
-            let sim = Simulator::new(
-                Vehicle::paper(),
-                SimConfig {
-                    model,
-                    scheme: Scheme::Ode4,
-                    dt: 0.01,
-                    ..SimConfig::default()
-                },
-            )
-            .unwrap();
-            let q0 = vec![State::zeros(); batch];
-            let input = Shared(Sinusoid::paper());
-            group.throughput(Throughput::Elements((batch * steps) as u64));
-            group.bench_with_input(BenchmarkId::new(model.name(), batch), &batch, |b, _| {
-                b.iter(|| sim.rollout_batch(&q0, &input, steps, None).unwrap())
-            });
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(300));
+    for kernel in [Kernel::Auto, Kernel::Reference] {
+        for model in ModelKind::ALL {
+            for batch in [1usize, 64, 1024, 8192] {
+                if kernel == Kernel::Reference && batch > 1024 {
+                    continue;
+                }
+                let sim = Simulator::new(
+                    Vehicle::paper(),
+                    SimConfig {
+                        model,
+                        scheme: Scheme::Ode4,
+                        dt: 0.01,
+                        record: Record::All,
+                        ..SimConfig::default()
+                    },
+                )
+                .unwrap()
+                .with_kernel(kernel)
+                .unwrap();
+                let q0 = random_states(batch);
+                let input = Shared(Sinusoid::paper());
+                group.throughput(Throughput::Elements((batch * steps) as u64));
+                let id = format!("{}/{}", kernel.resolve().name(), model.name());
+                group.bench_with_input(BenchmarkId::new(id, batch), &batch, |b, _| {
+                    b.iter(|| sim.rollout_batch(&q0, &input, steps, None).unwrap())
+                });
+            }
         }
     }
     group.finish();
 }
 
-criterion_group!(benches, rollout);
+criterion_group!(benches, derivative, step, rollout);
 criterion_main!(benches);

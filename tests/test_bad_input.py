@@ -266,19 +266,22 @@ def test_nasty_inputs_raise_cleanly_in_a_subprocess(body, word):
     assert word in proc.stdout
 
 
-KNOWN_BUG = (
-    "bug: Record::samples / rollout_batch compute (steps + 1) * 12 unchecked and allocate with "
-    "vec! (crates/dynamics/src/rollout.rs): a huge steps aborts the interpreter (allocation "
-    "failure), panics (PanicException) or silently returns 0 samples after usize overflow"
-)
+# Regression: these once aborted the interpreter, panicked or silently returned 0 samples
+# (unchecked (steps + 1) * 12 and an infallible allocation in the rollout).
 NASTY_STEPS = [
     ("steps 1e11 exhausts memory", "sim.rollout(q0, fr.Sinusoid(offset=476.0), steps=10**11)"),
     ("steps 2**62 overflows the sample count", "sim.rollout(q0, fr.Sinusoid(offset=476.0), steps=2**62)"),
     ("steps 2**64 - 1 overflows steps + 1", "sim.rollout(q0, fr.Sinusoid(offset=476.0), steps=2**64 - 1)"),
+    ("steps 2**63 - 1 overflows the sample count", "sim.rollout(q0, fr.Sinusoid(offset=476.0), steps=2**63 - 1)"),
 ]
 
 
-@pytest.mark.xfail(reason=KNOWN_BUG, strict=True)
+def test_thread_count_is_bounded():
+    sim = fr.Simulator(PAPER)
+    with pytest.raises(ValueError, match="threads"):
+        sim.rollout(np.zeros(12), np.full((3, 4), 476.0), threads=100_000)
+
+
 @pytest.mark.parametrize("body", [c[1] for c in NASTY_STEPS], ids=[c[0] for c in NASTY_STEPS])
 def test_huge_step_counts_raise_cleanly_in_a_subprocess(body):
     proc = run_isolated(body)

@@ -258,12 +258,6 @@ def test_sinusoid_scalars_broadcast_over_rotors():
     np.testing.assert_allclose(p(np.pi / 2), [476.0, 476.3, 476.0, 476.1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: Sinusoid is a dataclass(frozen=True) with ndarray fields, so the generated __eq__ "
-    "compares tuples of arrays and raises 'truth value of an array is ambiguous' "
-    "(python/fastrotor/simulator.py, class Sinusoid)",
-)
 def test_sinusoids_compare_equal():
     assert fr.Sinusoid.paper() == fr.Sinusoid.paper()
     assert fr.Sinusoid(offset=1.0) != fr.Sinusoid(offset=2.0)

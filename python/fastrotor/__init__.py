@@ -18,13 +18,19 @@ from ._core import __version__
 from .errors import IntegrationError, SingularityError
 from .kinematics import SEQUENCES, coriolis, rotation_matrix, singularity_distance, w_matrix, w_partials
 from .metrics import BLOCKS, block_rmse, rmse
-from .simulator import MODELS, ORDERS, SCHEMES, Simulator, Sinusoid
+from .simulator import KERNELS, MODELS, ORDERS, SCHEMES, Simulator, Sinusoid, VehicleBatch
 from .vehicle import LAYOUTS, PRESETS, Rotor, Vehicle, layout
+from . import control
+from .control import ClosedLoop, Gains, Helix
 
 __all__ = [
     "__version__",
     "BLOCKS",
+    "ClosedLoop",
+    "Gains",
+    "Helix",
     "IntegrationError",
+    "KERNELS",
     "LAYOUTS",
     "MODELS",
     "ORDERS",
@@ -36,7 +42,9 @@ __all__ = [
     "Simulator",
     "Sinusoid",
     "Vehicle",
+    "VehicleBatch",
     "block_rmse",
+    "control",
     "coriolis",
     "layout",
     "rmse",

@@ -16,6 +16,10 @@ def real(name: str, value: Any) -> float:
     return float(value)
 
 
+#: The largest integer argument the Rust core takes (i64::MAX).
+MAX_INT = 2**63 - 1
+
+
 def integer(name: str, value: Any, minimum: int | None = None) -> int:
     """An integer (not a bool), optionally >= minimum."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
@@ -23,6 +27,8 @@ def integer(name: str, value: Any, minimum: int | None = None) -> int:
     value = int(value)
     if minimum is not None and value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value}")
+    if value > MAX_INT:
+        raise ValueError(f"{name} must be an int <= {MAX_INT}, got {value}")
     return value
 
 
@@ -40,8 +46,10 @@ def boolean(name: str, value: Any) -> bool:
 
 def floats(name: str, value: Any) -> np.ndarray:
     """A float64 C-contiguous copy of an array-like of real numbers."""
-    if isinstance(value, (str, bytes)):
+    if value is None or isinstance(value, (str, bytes)):
         raise TypeError(f"{name} must be an array of real numbers, got {type(value).__name__} {value!r}")
+    if np.iscomplexobj(value):
+        raise TypeError(f"{name} must be real-valued, got a complex array")
     try:
         arr = np.array(value, dtype=np.float64, order="C", copy=True)
     except (TypeError, ValueError) as exc:

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Sequence
 
-from . import __version__, reproduce
+from . import __version__, control, reproduce
 from .metrics import BLOCKS
 from .paper import DURATION, model_vs_model
 from .vehicle import PRESETS, Vehicle
@@ -60,6 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim.set_defaults(func=_simulate)
 
     reproduce.add_subparser(sub)
+    control.add_subparser(sub)
 
     args = parser.parse_args(argv)
     try:

@@ -8,7 +8,7 @@ in its own native coordinates by the Rust core; ``q`` is what goes in and comes 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, Sequence
 
 import numpy as np
 
@@ -21,6 +21,8 @@ SCHEMES = ("ode1", "ode2", "ode3", "ode4", "ode5")
 SCHEME_ALIASES = {"euler": "ode1", "heun": "ode2", "bs3": "ode3", "rk4": "ode4", "dp5": "ode5"}
 #: Nominal order of accuracy of each scheme.
 ORDERS = {"ode1": 1, "ode2": 2, "ode3": 3, "ode4": 4, "ode5": 5}
+#: Integration engines: ``"auto"`` picks the fastest this CPU runs.
+KERNELS = ("auto", "reference", "avx2", "avx512")
 
 
 def _canonical(name: str, value: Any, table: tuple[str, ...], aliases: dict[str, str]) -> str:
@@ -32,7 +34,7 @@ def _canonical(name: str, value: Any, table: tuple[str, ...], aliases: dict[str,
     return key
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sinusoid:
     """Per-rotor sinusoidal speeds ``u_i(t) = offset_i + amplitude_i sin(omega_i t + phase_i)``
     (rad/s), evaluated at every Runge-Kutta stage time. Scalars broadcast over rotors; the
@@ -53,6 +55,13 @@ class Sinusoid:
         sizes = {a.size for a in self._fields() if a.ndim == 1}
         if len(sizes) > 1:
             raise ValueError(f"Sinusoid arguments must have one length (or be scalars), got lengths {sorted(sizes)}")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Sinusoid):
+            return NotImplemented
+        return all(np.array_equal(a, b) for a, b in zip(self._fields(), other._fields()))
+
+    __hash__ = None  # type: ignore[assignment]
 
     def _fields(self) -> tuple[np.ndarray, ...]:
         return (self.offset, self.amplitude, self.omega, self.phase)  # type: ignore[return-value]
@@ -88,6 +97,139 @@ class Sinusoid:
         return cls(offset=[475.9, 476.2, 476.0, 476.1], amplitude=[0.1, 0.1, 0.0, 0.0], omega=1.0)
 
 
+_FLEET_FIELDS = ("mass", "inertia", "positions", "spins", "k_thrust", "k_drag", "rotor_inertia", "gravity")
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleBatch:
+    """One vehicle per trajectory, as arrays with a leading batch axis ``B`` (domain
+    randomization). Pass it as ``Simulator.rollout(..., vehicles=batch)``; trajectory ``b`` then
+    flies vehicle ``b`` and equals, bit for bit, a rollout of ``batch.vehicle(b)`` alone. Every
+    vehicle must have the simulator's number of rotors ``n``; each is validated (``ValueError``
+    naming ``vehicles[b].field``).
+
+    Fields (SI units as :class:`fastrotor.Vehicle`): ``mass`` (B,), ``inertia`` (B, 3, 3),
+    ``positions`` (B, n, 3) rotor positions, ``spins`` (B, n), ``k_thrust`` (B,), ``k_drag`` (B,),
+    ``rotor_inertia`` (B,), ``gravity`` (B,). Build one with :meth:`stack` (a list of vehicles)
+    or :meth:`around` (a base vehicle with some fields given per trajectory):
+
+    >>> import fastrotor as fr, numpy as np
+    >>> from fastrotor.simulator import VehicleBatch
+    >>> base = fr.Vehicle.preset("paper")
+    >>> batch = VehicleBatch.around(base, 3, mass=[1.1, 1.2, 1.3])
+    >>> batch.size, batch.mass.tolist()
+    (3, [1.1, 1.2, 1.3])
+    """
+
+    mass: np.ndarray
+    inertia: np.ndarray
+    positions: np.ndarray
+    spins: np.ndarray
+    k_thrust: np.ndarray
+    k_drag: np.ndarray
+    rotor_inertia: np.ndarray
+    gravity: np.ndarray
+
+    def __post_init__(self) -> None:
+        mass = _checks.floats("vehicles.mass", self.mass)
+        if mass.ndim != 1:
+            raise _checks.shape_error("vehicles.mass", "(B,)", mass)
+        b = mass.size
+        spins = _checks.floats("vehicles.spins", self.spins)
+        if spins.ndim != 2 or spins.shape[0] != b:
+            raise _checks.shape_error("vehicles.spins", f"({b}, n_rotors)", spins)
+        n = spins.shape[1]
+        shapes = {"inertia": (b, 3, 3), "positions": (b, n, 3)}
+        for f in _FLEET_FIELDS:
+            arr = _checks.floats(f"vehicles.{f}", getattr(self, f))
+            want = shapes.get(f, (b, n) if f == "spins" else (b,))
+            if arr.shape != want:
+                raise _checks.shape_error(f"vehicles.{f}", str(want), arr)
+            arr.setflags(write=False)
+            object.__setattr__(self, f, arr)
+
+    @property
+    def size(self) -> int:
+        """Number of vehicles B."""
+        return int(self.mass.size)
+
+    @property
+    def n_rotors(self) -> int:
+        return int(self.spins.shape[1])
+
+    @classmethod
+    def stack(cls, vehicles: Sequence[Vehicle]) -> "VehicleBatch":
+        """One row per vehicle of ``vehicles``."""
+        vs = list(vehicles)
+        for i, v in enumerate(vs):
+            if not isinstance(v, Vehicle):
+                raise TypeError(f"vehicles[{i}] must be a fastrotor.Vehicle, got {type(v).__name__}")
+        if not vs:
+            raise ValueError("vehicles must hold at least one fastrotor.Vehicle, got none")
+        parts = [v._parts() for v in vs]
+        n = vs[0].n_rotors
+        for i, v in enumerate(vs):
+            if v.n_rotors != n:
+                raise ValueError(f"vehicles[{i}] must have {n} rotors (as vehicles[0]), got {v.n_rotors}")
+        return cls(
+            mass=np.array([p["mass"] for p in parts]),
+            inertia=np.stack([p["inertia"].reshape(3, 3) for p in parts]),
+            positions=np.stack([p["positions"].reshape(-1, 3) for p in parts]),
+            spins=np.stack([p["spins"] for p in parts]),
+            k_thrust=np.array([p["k_thrust"] for p in parts]),
+            k_drag=np.array([p["k_drag"] for p in parts]),
+            rotor_inertia=np.array([p["rotor_inertia"] for p in parts]),
+            gravity=np.array([p["gravity"] for p in parts]),
+        )
+
+    @classmethod
+    def around(cls, base: Vehicle, size: int, **fields: Any) -> "VehicleBatch":
+        """``size`` copies of ``base``, with the given ``fields`` (names as the class fields)
+        per trajectory: each an array whose leading axis is ``size`` (or broadcastable to it)."""
+        if not isinstance(base, Vehicle):
+            raise TypeError(f"base must be a fastrotor.Vehicle, got {type(base).__name__}")
+        size = _checks.integer("size", size, minimum=1)
+        unknown = set(fields) - set(_FLEET_FIELDS)
+        if unknown:
+            raise TypeError(f"unknown VehicleBatch fields {sorted(unknown)}; expected some of {_FLEET_FIELDS}")
+        p = base._parts()
+        row = {
+            "mass": np.float64(p["mass"]),
+            "inertia": p["inertia"].reshape(3, 3),
+            "positions": p["positions"].reshape(-1, 3),
+            "spins": p["spins"],
+            "k_thrust": np.float64(p["k_thrust"]),
+            "k_drag": np.float64(p["k_drag"]),
+            "rotor_inertia": np.float64(p["rotor_inertia"]),
+            "gravity": np.float64(p["gravity"]),
+        }
+        arrays = {}
+        for f, default in row.items():
+            value = _checks.floats(f"vehicles.{f}", fields[f]) if f in fields else default
+            try:
+                arrays[f] = np.ascontiguousarray(np.broadcast_to(value, (size,) + np.shape(default)))
+            except ValueError:
+                raise _checks.shape_error(f"vehicles.{f}", str((size,) + np.shape(default)), np.asarray(value)) from None
+        return cls(**arrays)
+
+    def vehicle(self, b: int) -> Vehicle:
+        """Vehicle ``b`` as a :class:`fastrotor.Vehicle` (validated)."""
+        from .vehicle import Rotor
+
+        return Vehicle(
+            mass=float(self.mass[b]),
+            inertia=self.inertia[b],
+            rotors=tuple(Rotor(tuple(p), int(s)) for p, s in zip(self.positions[b], self.spins[b])),
+            k_thrust=float(self.k_thrust[b]),
+            k_drag=float(self.k_drag[b]),
+            rotor_inertia=float(self.rotor_inertia[b]),
+            gravity=float(self.gravity[b]),
+        )
+
+    def _parts(self) -> dict[str, np.ndarray]:
+        return {f: np.ascontiguousarray(getattr(self, f)) for f in _FLEET_FIELDS}
+
+
 class Simulator:
     """Fixed-step rollouts of one vehicle under one model.
 
@@ -109,7 +251,15 @@ class Simulator:
     singularity_tolerance : a sample closer than this (rad) to the singular middle angle
         stops its trajectory with :class:`fastrotor.SingularityError` (default 1e-6).
     record_every : keep every k-th sample (steps 0, k, 2k, ...; steps must be a multiple).
-    record : ``"all"`` (default) or ``"final"`` (the final state only).
+    record : ``"all"`` (default) or ``"final"`` (the final state only). With ``"final"`` or a
+        large ``record_every`` a rollout's memory is O(B) whatever the number of steps (use a
+        :class:`Sinusoid` or a shared (N, n_rotors) array for the inputs).
+    kernel : the integration engine, one of ``KERNELS``: ``"auto"`` (default: ``"avx512"``
+        where the CPU has AVX-512, else ``"avx2"`` with AVX2 + FMA, else ``"reference"``),
+        ``"reference"`` (the scalar reference path of the Rust models), ``"avx2"`` /
+        ``"avx512"`` (4 / 8 trajectories per vector instruction). The fast kernels agree with
+        the reference to rounding (a few ulp per step) and with each other bit for bit; the
+        resolved choice is :attr:`kernel`.
     """
 
     def __init__(
@@ -124,6 +274,7 @@ class Simulator:
         singularity_tolerance: float = 1e-6,
         record_every: int = 1,
         record: Literal["all", "final"] = "all",
+        kernel: str = "auto",
     ) -> None:
         if not isinstance(vehicle, Vehicle):
             raise TypeError(f"vehicle must be a fastrotor.Vehicle, got {type(vehicle).__name__}")
@@ -139,6 +290,9 @@ class Simulator:
         self.record = _checks.string("record", record)
         if self.record not in ("all", "final"):
             raise ValueError(f"record must be 'all' or 'final', got {record!r}")
+        kernel = _checks.string("kernel", kernel).lower()
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {', '.join(map(repr, KERNELS))}, got {kernel!r}")
         self._core = _core.Simulator(
             vehicle._parts(),
             self.model,
@@ -150,6 +304,7 @@ class Simulator:
             self.singularity_tolerance,
             self.record_every,
             self.record == "final",
+            kernel,
         )
 
     def __repr__(self) -> str:
@@ -158,6 +313,11 @@ class Simulator:
             f"sequence={self.sequence!r}, gyroscopic={self.gyroscopic}, "
             f"rotor_acceleration={self.rotor_acceleration}, vehicle={self.vehicle.name or 'custom'})"
         )
+
+    @property
+    def kernel(self) -> str:
+        """The engine rollouts run on: ``"avx512"``, ``"avx2"`` or ``"reference"``."""
+        return self._core.kernel
 
     @property
     def order(self) -> int:
@@ -187,6 +347,8 @@ class Simulator:
         *,
         threads: int | None = None,
         on_error: Literal["raise", "nan"] = "raise",
+        vehicles: VehicleBatch | Sequence[Vehicle] | None = None,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """Integrate from ``q0`` under rotor speeds ``u`` (rad/s).
 
@@ -200,6 +362,16 @@ class Simulator:
         :class:`fastrotor.SingularityError` / :class:`fastrotor.IntegrationError` naming the
         trajectory, step and time (``on_error="raise"``, default), or is returned NaN from that
         sample on (``on_error="nan"``).
+
+        ``vehicles``: one vehicle per trajectory (a :class:`VehicleBatch`, or a sequence of B
+        :class:`fastrotor.Vehicle` with the simulator's number of rotors) instead of the
+        simulator's vehicle, e.g. for domain randomization; trajectory ``b`` equals a rollout of
+        vehicle ``b`` alone, bit for bit, and runs as fast as a shared vehicle.
+
+        ``out``: write the samples into this float64 C-contiguous array of the result's shape
+        (and return it) instead of a new one. Reusing one buffer across calls saves the
+        operating system's zeroing of fresh pages, which for a large stored batch costs more
+        than the integration.
         """
         x0 = _checks.floats("q0", q0)
         single = x0.ndim == 1
@@ -214,12 +386,35 @@ class Simulator:
             threads = _checks.integer("threads", threads, minimum=1)
         if on_error not in ("raise", "nan"):
             raise ValueError(f"on_error must be 'raise' or 'nan', got {on_error!r}")
+        fleet = None
+        if vehicles is not None:
+            if not isinstance(vehicles, VehicleBatch):
+                if isinstance(vehicles, (str, bytes, Vehicle)) or not hasattr(vehicles, "__len__"):
+                    raise TypeError(
+                        f"vehicles must be a fastrotor VehicleBatch or a sequence of Vehicle, got {type(vehicles).__name__}"
+                    )
+                vehicles = VehicleBatch.stack(vehicles)
+            if vehicles.size != batch:
+                raise ValueError(f"vehicles must hold one vehicle per trajectory ({batch}), got {vehicles.size}")
+            if vehicles.n_rotors != n:
+                raise ValueError(f"vehicles must have {n} rotors (as the simulator's vehicle), got {vehicles.n_rotors}")
+            fleet = vehicles._parts()
+        target = None
+        if out is not None:
+            if not isinstance(out, np.ndarray):
+                raise TypeError(f"out must be a numpy.ndarray, got {type(out).__name__}")
+            if out.dtype != np.float64 or not out.flags.c_contiguous or not out.flags.writeable:
+                raise ValueError(
+                    f"out must be a writable C-contiguous float64 array, got dtype {out.dtype}, "
+                    f"C-contiguous {out.flags.c_contiguous}, writable {out.flags.writeable}"
+                )
+            target = out.reshape((1,) + out.shape) if single and out.ndim == 2 else out
         if isinstance(u, Sinusoid):
             if steps is None:
                 raise ValueError("steps must be given (an int >= 0) when u is a Sinusoid, got None")
             steps = _checks.integer("steps", steps, minimum=0)
             off, amp, om, ph = u.arrays(n)
-            out, failures = self._core.rollout_sinusoid(x0, off, amp, om, ph, steps, threads)
+            result, failures = self._core.rollout_sinusoid(x0, off, amp, om, ph, steps, threads, fleet, target)
         else:
             if callable(u):
                 raise TypeError(
@@ -227,19 +422,25 @@ class Simulator:
                     f"arbitrary Python callables are not supported, got {type(u).__name__}"
                 )
             speeds = _checks.floats("u", u)
-            if speeds.ndim == 2 and speeds.shape[1] == n:
-                speeds = np.broadcast_to(speeds, (batch,) + speeds.shape)
-            elif not (speeds.ndim == 3 and speeds.shape[0] == batch and speeds.shape[2] == n):
+            shared = speeds.ndim == 2 and speeds.shape[1] == n
+            if not shared and not (speeds.ndim == 3 and speeds.shape[0] == batch and speeds.shape[2] == n):
                 expected = f"(N, {n})" + ("" if single else f" or ({batch}, N, {n})")
                 raise _checks.shape_error("u", expected, speeds)
+            rows = speeds.shape[-2]
             if steps is not None:
                 steps = _checks.integer("steps", steps, minimum=0)
-                if steps != speeds.shape[1]:
-                    raise ValueError(f"steps must equal the number of input rows N = {speeds.shape[1]}, got {steps}")
-            out, failures = self._core.rollout_held(x0, np.ascontiguousarray(speeds), threads)
+                if steps != rows:
+                    raise ValueError(f"steps must equal the number of input rows N = {rows}, got {steps}")
+            if shared:
+                # One (N, n) array for the whole batch: not copied per trajectory.
+                result, failures = self._core.rollout_held_shared(x0, speeds, threads, fleet, target)
+            else:
+                result, failures = self._core.rollout_held(x0, speeds, threads, fleet, target)
         if failures and on_error == "raise":
             raise failures[0][1]
-        return out[0] if single else out
+        if out is not None:
+            return out
+        return result[0] if single else result
 
     def derivative(self, q: Any, u: Any, u_dot: Any = None) -> np.ndarray:
         """Time derivative of canonical ``q`` (..., 12) at rotor speeds ``u`` (..., n_rotors)

@@ -42,7 +42,7 @@ impl<'a> HeldSpeeds<'a> {
     /// Wraps `data` (row-major `(steps, n_rotors)`), checking that every speed is finite and
     /// `>= 0`.
     pub fn new(data: &'a [f64], n_rotors: usize) -> Result<Self> {
-        if n_rotors == 0 || data.len() % n_rotors != 0 {
+        if n_rotors == 0 || !data.len().is_multiple_of(n_rotors) {
             return Err(Error::shape(
                 "u",
                 format!("(steps, {n_rotors})"),

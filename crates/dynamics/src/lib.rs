@@ -31,6 +31,7 @@
 
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod error;
 pub mod input;
 pub mod models;
@@ -46,7 +47,7 @@ pub use input::{HeldBatch, HeldSpeeds, InputBatch, RotorInput, Shared, Sinusoid}
 pub use models::{
     EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, RevisedEulerLagrange, State,
 };
-pub use rollout::{Record, SimConfig, Simulator};
+pub use rollout::{Kernel, Record, SimConfig, Simulator};
 pub use scheme::{Scheme, Tableau};
 pub use sequence::EulerSequence;
 pub use vehicle::{layout, Drive, Mixer, RigidBody, Rotor, Vehicle};

@@ -5,11 +5,49 @@
 //! integrated by the same code whether alone or in a batch, so results are bit-identical
 //! whatever the thread count. Step `k` starts at `t_k = k dt`; a rollout of `N` steps records
 //! `N + 1` samples, the first being the initial state (see [`Record`] for fewer).
+//!
+//! Two engines integrate the same equations ([`Kernel`]):
+//!
+//! - the **reference** path: one trajectory at a time through the [`Model`] implementations of
+//!   `models/*.rs` (nalgebra, libm `sin_cos`), the scalar reference of the equations;
+//! - the **fast** kernels (the default where the CPU has them, [`Kernel::Auto`]): the batch in
+//!   structure-of-arrays lanes, 8 trajectories per AVX-512 instruction or 4 per AVX2 + FMA
+//!   instruction (selected at run time, so one build serves every x86-64 CPU), fused
+//!   multiply-adds, a vectorized `sin_cos` (< 2 ulp), `R` and `W` applied rotation by rotation
+//!   for any sequence (the paper's `zyx` with its axes as compile-time constants), rayon over
+//!   groups of lanes, the scheme's tableau as data. They evaluate the reference equations and
+//!   agree with the reference path to rounding (`crates/dynamics/tests/simd_kernels.rs` states
+//!   and checks the tolerance: `1e-13` relative per derivative, `1e-11` over 40-step rollouts,
+//!   observed about `4e-15`); their own results are bit-identical across lanes, batch sizes,
+//!   thread counts and the two instruction sets. Without AVX2 + FMA (or off x86-64) `Auto`
+//!   is the reference path.
+//!
+//! Per-trajectory vehicles (domain randomization) are [`Simulator::rollout_batch_vehicles`]:
+//! the fast kernels hold every vehicle parameter per lane anyway, so they cost the same as a
+//! shared vehicle, and trajectory `b` equals a shared-vehicle rollout of `vehicles[b]`
+//! bit for bit.
+//!
+//! Memory: with [`Record::Final`] or [`Record::Every`] a rollout needs `O(B)` memory whatever
+//! the number of steps (the input is evaluated step by step; a shared input is tabulated up
+//! front only for a single chunk of at most 8 trajectories and at most 8 MiB). A stored batch
+//! trajectory is written into fresh memory ([`Simulator::rollout_batch`], advised onto
+//! transparent huge pages on Linux) or into a caller's buffer
+//! ([`Simulator::rollout_batch_into`]): reusing one saves the operating system's zeroing of
+//! fresh pages, which for a large batch costs as much as the integration.
+
+mod kernel;
+#[doc(hidden)]
+pub mod kin;
+#[doc(hidden)]
+pub mod lane_models;
+#[doc(hidden)]
+pub mod lanes;
+mod memory;
 
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::input::{InputBatch, RotorInput};
+use crate::input::{InputBatch, RotorInput, Shared};
 use crate::models::{
     EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, RevisedEulerLagrange, State,
 };
@@ -32,10 +70,12 @@ impl Record {
     /// Number of samples kept for `steps` steps, or an error when `Every(k)` does not divide it.
     pub fn samples(self, steps: usize) -> Result<usize> {
         match self {
-            Record::All => Ok(steps + 1),
+            Record::All => steps.checked_add(1).ok_or_else(|| {
+                Error::invalid("steps", format!("an integer < {}", usize::MAX), steps)
+            }),
             Record::Final => Ok(1),
             Record::Every(0) => Err(Error::invalid("record_every", "an integer >= 1", 0)),
-            Record::Every(k) if steps % k != 0 => Err(Error::invalid(
+            Record::Every(k) if !steps.is_multiple_of(k) => Err(Error::invalid(
                 "record_every",
                 format!("a divisor of steps = {steps}"),
                 k,
@@ -44,11 +84,12 @@ impl Record {
         }
     }
 
+    /// Whether sample `step` of a `steps`-step rollout is kept.
     #[inline(always)]
-    fn keeps(self, step: usize, steps: usize) -> bool {
+    pub fn keeps(self, step: usize, steps: usize) -> bool {
         match self {
             Record::All => true,
-            Record::Every(k) => step % k == 0,
+            Record::Every(k) => step.is_multiple_of(k),
             Record::Final => step == steps,
         }
     }
@@ -85,6 +126,70 @@ impl Default for SimConfig {
     }
 }
 
+/// Which engine integrates a rollout (see the [module docs](self)).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// The fastest kernel this CPU runs: [`Kernel::Avx512`], else [`Kernel::Avx2`], else
+    /// [`Kernel::Reference`] (default).
+    #[default]
+    Auto,
+    /// The scalar reference path through `models/*.rs`.
+    Reference,
+    /// 4 trajectories per AVX2 + FMA instruction (x86-64).
+    Avx2,
+    /// 8 trajectories per AVX-512 instruction (x86-64); batches of at most 4 run on the AVX2
+    /// kernel (lower latency, same bits).
+    Avx512,
+}
+
+impl Kernel {
+    /// `Auto` resolved for this CPU.
+    pub fn resolve(self) -> Kernel {
+        match self {
+            Kernel::Auto => kernel::best().unwrap_or(Kernel::Reference),
+            k => k,
+        }
+    }
+
+    /// Whether this CPU runs it.
+    pub fn is_supported(self) -> bool {
+        kernel::supported(self)
+    }
+
+    /// Trajectories advanced per instruction (1 for the reference path).
+    pub fn lanes(self) -> usize {
+        kernel::width(self.resolve())
+    }
+
+    /// `"auto"`, `"reference"`, `"avx2"` or `"avx512"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Kernel::Auto => "auto",
+            Kernel::Reference => "reference",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = Error;
+    /// `"auto"`, `"reference"`, `"avx2"` or `"avx512"`.
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(Kernel::Auto),
+            "reference" => Ok(Kernel::Reference),
+            "avx2" => Ok(Kernel::Avx2),
+            "avx512" => Ok(Kernel::Avx512),
+            _ => Err(Error::invalid(
+                "kernel",
+                "one of 'auto', 'reference', 'avx2', 'avx512'",
+                format!("{s:?}"),
+            )),
+        }
+    }
+}
+
 /// A vehicle with its simulation settings, validated once.
 ///
 /// ```
@@ -99,6 +204,7 @@ pub struct Simulator {
     body: RigidBody,
     mixer: Mixer,
     config: SimConfig,
+    kernel: Kernel,
 }
 
 /// Calls `$body` with `$model` bound to the configured model and `$tab` to the configured
@@ -155,7 +261,64 @@ impl Simulator {
             mixer: vehicle.mixer()?,
             vehicle,
             config,
+            kernel: Kernel::Auto,
         })
+    }
+
+    /// The same simulator on another engine; an error if this CPU does not run `kernel`.
+    ///
+    /// ```
+    /// use fastrotor_dynamics::{rollout::Kernel, SimConfig, Simulator, Vehicle};
+    /// let sim = Simulator::new(Vehicle::paper(), SimConfig::default()).unwrap();
+    /// let reference = sim.with_kernel(Kernel::Reference).unwrap();
+    /// assert_eq!(reference.kernel(), Kernel::Reference);
+    /// ```
+    pub fn with_kernel(mut self, kernel: Kernel) -> Result<Self> {
+        if !kernel.is_supported() {
+            return Err(Error::invalid(
+                "kernel",
+                format!(
+                    "a kernel this CPU runs (the best here is {:?})",
+                    Kernel::Auto.resolve().name()
+                ),
+                kernel.name(),
+            ));
+        }
+        self.kernel = kernel;
+        Ok(self)
+    }
+
+    /// The engine rollouts run on ([`Kernel::Auto`] resolved).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel.resolve()
+    }
+
+    fn job<'a>(
+        &self,
+        q0: &'a [State],
+        steps: usize,
+        fleet: kernel::Fleet<'a>,
+        first: usize,
+    ) -> kernel::Job<'a> {
+        let cfg = &self.config;
+        let tableau = match cfg.scheme {
+            Scheme::Ode1 => kernel::DynTableau::new(&ODE1),
+            Scheme::Ode2 => kernel::DynTableau::new(&ODE2),
+            Scheme::Ode3 => kernel::DynTableau::new(&ODE3),
+            Scheme::Ode4 => kernel::DynTableau::new(&ODE4),
+            Scheme::Ode5 => kernel::DynTableau::new(&ODE5),
+        };
+        kernel::Job {
+            options: cfg.options,
+            dt: cfg.dt,
+            steps,
+            record: cfg.record,
+            tol: cfg.singularity_tolerance,
+            tableau,
+            q0,
+            fleet,
+            first,
+        }
     }
 
     /// The vehicle.
@@ -230,7 +393,7 @@ impl Simulator {
     /// Integrates one trajectory of `steps` steps from `q0`; returns the recorded samples of
     /// canonical `q`, row-major `(samples, 12)`.
     pub fn rollout<I: RotorInput>(&self, q0: &State, input: &I, steps: usize) -> Result<Vec<f64>> {
-        let mut out = vec![0.0; self.samples(steps)? * 12];
+        let mut out = memory::zeroed(1, self.samples(steps)?)?;
         self.rollout_into(q0, input, steps, 0, &mut out)?;
         Ok(out)
     }
@@ -247,12 +410,35 @@ impl Simulator {
     ) -> Result<()> {
         self.check_input(input, steps)?;
         let samples = self.samples(steps)?;
-        if out.len() != samples * 12 {
+        if Some(out.len()) != samples.checked_mul(12) {
             return Err(Error::shape(
                 "out",
                 format!("({samples}, 12)"),
                 format!("{} values", out.len()),
             ));
+        }
+        let fast = self.kernel();
+        if fast != Kernel::Reference {
+            let q0 = std::slice::from_ref(q0);
+            let job = self.job(
+                q0,
+                steps,
+                kernel::Fleet::Shared(&self.body, &self.vehicle),
+                trajectory,
+            );
+            let mut outcome = [Ok(())];
+            let n = self.mixer.n_rotors();
+            kernel::rollout(
+                fast,
+                self.config.model,
+                &job,
+                &Shared(input),
+                n,
+                out,
+                &mut outcome,
+            );
+            let [outcome] = outcome;
+            return outcome;
         }
         let cfg = &self.config;
         let run = Run {
@@ -278,6 +464,79 @@ impl Simulator {
         steps: usize,
         threads: Option<usize>,
     ) -> Result<(Vec<f64>, Vec<Result<()>>)> {
+        let mut out = memory::zeroed(q0.len(), self.samples(steps)?)?;
+        let outcomes = self.batch(None, q0, inputs, steps, threads, &mut out)?;
+        Ok((out, outcomes))
+    }
+
+    /// As [`Simulator::rollout_batch`], writing into `out` (`batch * samples * 12` values, e.g.
+    /// a buffer reused from call to call: fresh memory costs the operating system's page
+    /// zeroing, which for a stored batch trajectory can exceed the integration itself).
+    pub fn rollout_batch_into<B: InputBatch>(
+        &self,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        threads: Option<usize>,
+        out: &mut [f64],
+    ) -> Result<Vec<Result<()>>> {
+        self.batch(None, q0, inputs, steps, threads, out)
+    }
+
+    /// As [`Simulator::rollout_batch`], trajectory `b` flying `vehicles[b]` instead of this
+    /// simulator's vehicle (domain randomization: mass, inertia, `k`, `b`, `Jr`, gravity and the
+    /// rotors, positions and spins, may all differ; the number of rotors may not). Each vehicle
+    /// is validated (errors name `vehicles[b].field`). Trajectory `b` is bit-identical to
+    /// `Simulator::new(vehicles[b].clone(), config)` run alone on the same kernel.
+    ///
+    /// ```
+    /// use fastrotor_dynamics::{Shared, SimConfig, Simulator, Sinusoid, State, Vehicle};
+    /// let sim = Simulator::new(Vehicle::paper(), SimConfig::default()).unwrap();
+    /// let heavy = Vehicle { mass: 1.3, ..Vehicle::paper() };
+    /// let (q, outcomes) = sim
+    ///     .rollout_batch_vehicles(&[Vehicle::paper(), heavy], &[State::zeros(); 2], &Shared(Sinusoid::paper()), 100, None)
+    ///     .unwrap();
+    /// assert!(outcomes.iter().all(|r| r.is_ok()));
+    /// // The heavier vehicle sinks: its final height is lower.
+    /// assert!(q[2 * 101 * 12 - 12 + 2] < q[101 * 12 - 12 + 2]);
+    /// ```
+    pub fn rollout_batch_vehicles<B: InputBatch>(
+        &self,
+        vehicles: &[Vehicle],
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        threads: Option<usize>,
+    ) -> Result<(Vec<f64>, Vec<Result<()>>)> {
+        let mut out = memory::zeroed(q0.len(), self.samples(steps)?)?;
+        let outcomes = self.batch(Some(vehicles), q0, inputs, steps, threads, &mut out)?;
+        Ok((out, outcomes))
+    }
+
+    /// As [`Simulator::rollout_batch_vehicles`], writing into `out` (see
+    /// [`Simulator::rollout_batch_into`]).
+    pub fn rollout_batch_vehicles_into<B: InputBatch>(
+        &self,
+        vehicles: &[Vehicle],
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        threads: Option<usize>,
+        out: &mut [f64],
+    ) -> Result<Vec<Result<()>>> {
+        self.batch(Some(vehicles), q0, inputs, steps, threads, out)
+    }
+
+    /// Every batch rollout: validation, then the fast kernel or the reference path.
+    fn batch<B: InputBatch>(
+        &self,
+        vehicles: Option<&[Vehicle]>,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        threads: Option<usize>,
+        out: &mut [f64],
+    ) -> Result<Vec<Result<()>>> {
         let batch = q0.len();
         if let Some(n) = inputs.len() {
             if n != batch {
@@ -291,25 +550,100 @@ impl Simulator {
         if batch > 0 {
             self.check_input(&inputs.get(0), steps)?;
         }
-        let per = self.samples(steps)? * 12;
-        let mut out = vec![0.0; batch * per];
-        let work = |out: &mut Vec<f64>| -> Vec<Result<()>> {
-            out.par_chunks_mut(per.max(1))
+        let samples = self.samples(steps)?;
+        let per = samples.saturating_mul(12);
+        if Some(out.len()) != batch.checked_mul(per) {
+            return Err(Error::shape(
+                "out",
+                format!("({batch}, {samples}, 12)"),
+                format!("{} values", out.len()),
+            ));
+        }
+        let n = self.mixer.n_rotors();
+        let mut bodies = Vec::new();
+        if let Some(vehicles) = vehicles {
+            if vehicles.len() != batch {
+                return Err(Error::shape(
+                    "vehicles",
+                    format!("{batch} vehicles (one per trajectory, as q0)"),
+                    vehicles.len(),
+                ));
+            }
+            bodies.reserve(batch);
+            for (b, v) in vehicles.iter().enumerate() {
+                let named = |e: Error| match e {
+                    Error::InvalidParameter {
+                        name,
+                        expected,
+                        got,
+                    } => Error::InvalidParameter {
+                        name: format!("vehicles[{b}].{name}"),
+                        expected,
+                        got,
+                    },
+                    other => other,
+                };
+                v.validate().map_err(named)?;
+                if v.n_rotors() != n {
+                    return Err(Error::invalid(
+                        format!("vehicles[{b}].rotors"),
+                        format!("{n} rotors (as the simulator's vehicle)"),
+                        v.n_rotors(),
+                    ));
+                }
+                bodies.push(v.body()?);
+            }
+        }
+        let fast = self.kernel();
+        let work = || -> Result<Vec<Result<()>>> {
+            if fast != Kernel::Reference {
+                let fleet = match vehicles {
+                    None => kernel::Fleet::Shared(&self.body, &self.vehicle),
+                    Some(v) => kernel::Fleet::Each(&bodies, v),
+                };
+                let mut outcomes = vec![Ok(()); batch];
+                let job = self.job(q0, steps, fleet, 0);
+                kernel::rollout(fast, self.config.model, &job, inputs, n, out, &mut outcomes);
+                return Ok(outcomes);
+            }
+            let sims = match vehicles {
+                None => Vec::new(),
+                Some(v) => v
+                    .iter()
+                    .map(|v| Simulator::new(v.clone(), self.config)?.with_kernel(Kernel::Reference))
+                    .collect::<Result<Vec<_>>>()?,
+            };
+            Ok(out
+                .par_chunks_mut(per.max(1))
                 .zip(q0.par_iter())
                 .enumerate()
-                .map(|(b, (chunk, x0))| self.rollout_into(x0, &inputs.get(b), steps, b, chunk))
-                .collect()
+                .map(|(b, (chunk, x0))| {
+                    let sim = sims.get(b).unwrap_or(self);
+                    sim.rollout_into(x0, &inputs.get(b), steps, b, chunk)
+                })
+                .collect())
         };
-        let outcomes = match threads {
-            None => work(&mut out),
-            Some(0) => return Err(Error::invalid("threads", "an integer >= 1 or None", 0)),
-            Some(n) => rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| Error::invalid("threads", "a thread count the OS can start", e))?
-                .install(|| work(&mut out)),
-        };
-        Ok((out, outcomes))
+        in_pool(threads, work)?
+    }
+}
+
+/// The most threads a rollout may ask for.
+pub const MAX_THREADS: usize = 1024;
+
+/// Runs `work` on rayon's global pool (`None`) or on a pool of `n` threads.
+fn in_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> Result<T> {
+    match threads {
+        None => Ok(work()),
+        Some(n) if !(1..=MAX_THREADS).contains(&n) => Err(Error::invalid(
+            "threads",
+            format!("an integer in 1..={MAX_THREADS} or None"),
+            n,
+        )),
+        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| Error::invalid("threads", "a thread count the OS can start", e))?
+            .install(work)),
     }
 }
 
@@ -372,8 +706,6 @@ impl Run<'_> {
         result
     }
 
-    /// Checks a sample (native or canonical: both hold `eta` in rows 3..6) for finiteness and
-    /// the singularity, returning its signed singularity measure.
     #[inline(always)]
     fn check(
         &self,
@@ -382,27 +714,42 @@ impl Run<'_> {
         step: usize,
         previous: Option<f64>,
     ) -> Result<f64> {
-        let time = step as f64 * self.dt;
-        if !x.iter().all(|v| v.is_finite()) {
-            return Err(Error::NonFinite {
-                trajectory: self.trajectory,
-                step,
-                time,
-            });
-        }
-        let eta2 = x[4];
-        let m = seq.singularity_measure(eta2);
-        let distance = m.abs().min(1.0).asin();
-        let crossed = previous.is_some_and(|p| p * m < 0.0);
-        if distance <= self.tol || crossed {
-            return Err(Error::Singularity {
-                trajectory: self.trajectory,
-                step,
-                time,
-                angle: eta2,
-                distance: if crossed { 0.0 } else { distance },
-            });
-        }
-        Ok(m)
+        check_sample(seq, x, self.trajectory, step, self.dt, self.tol, previous)
     }
+}
+
+/// Checks a sample (native or canonical: both hold `eta` in rows 3..6) for finiteness and
+/// the singularity, returning its signed singularity measure.
+#[inline(always)]
+fn check_sample(
+    seq: crate::EulerSequence,
+    x: &State,
+    trajectory: usize,
+    step: usize,
+    dt: f64,
+    tol: f64,
+    previous: Option<f64>,
+) -> Result<f64> {
+    let time = step as f64 * dt;
+    if !x.iter().all(|v| v.is_finite()) {
+        return Err(Error::NonFinite {
+            trajectory,
+            step,
+            time,
+        });
+    }
+    let eta2 = x[4];
+    let m = seq.singularity_measure(eta2);
+    let distance = m.abs().min(1.0).asin();
+    let crossed = previous.is_some_and(|p| p * m < 0.0);
+    if distance <= tol || crossed {
+        return Err(Error::Singularity {
+            trajectory,
+            step,
+            time,
+            angle: eta2,
+            distance: if crossed { 0.0 } else { distance },
+        });
+    }
+    Ok(m)
 }

@@ -1,0 +1,313 @@
+//! Euler-sequence kinematics per lane, for any of the twelve sequences chosen at run time.
+//!
+//! `sequence.rs` builds `R` and `W` as matrices; the kernels only ever need them applied to
+//! vectors, which costs less when done rotation by rotation (DESIGN.md section 1, sequence
+//! `abc`, `d` the axis that is neither `a` nor `b`):
+//!
+//! ```text
+//! R v     = R_a(eta3) R_b(eta2) R_c(eta1) v
+//! g       = R_b(eta2)^T e_a = cos(eta2) e_a + sg sin(eta2) e_d          (sg = +-1 by the axes)
+//! W       = [e_c, R_c^T e_b, R_c^T g] = R_c^T [e_c, e_b, g]
+//! W x     = R_c^T (x1 e_c + x2 e_b + x3 g)
+//! W^T z   = ((R_c z)_c, (R_c z)_b, g . R_c z)
+//! W^-1 w  : y = R_c w;  Tait-Bryan (c = d): x3 = y_a / cos(eta2), x2 = y_b, x1 = y_d - sg sin(eta2) x3
+//!                       proper (c = a):     x3 = y_d / (sg sin(eta2)), x2 = y_b, x1 = y_a - cos(eta2) x3
+//! W^-T r  = R_c^T z with [e_c, e_b, g]^T z = r (the same two cases, the same reciprocal)
+//! dW/d eta1 x = (W x) x e_c (for x1 = any),  dW/d eta2 x = x3 R_c^T dg/d eta2
+//! ```
+//!
+//! so `det W = cos(eta2)` (Tait-Bryan) or `sin(eta2)` (proper Euler) up to sign, the
+//! singularity measure of `sequence.rs`.
+
+// Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
+#![allow(clippy::needless_range_loop)]
+
+use super::lanes::{sin_cos, Lane};
+use crate::sequence::EulerSequence;
+
+/// A 3-vector per lane.
+pub type V3<L> = [L; 3];
+
+/// The axes of a sequence and the constants derived from them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Axes {
+    a: usize,
+    b: usize,
+    c: usize,
+    d: usize,
+    sg: f64,
+    proper: bool,
+}
+
+impl Axes {
+    /// For `seq`.
+    pub const fn new(seq: EulerSequence) -> Self {
+        let [a, b, c] = seq.axes();
+        let d = 3 - a - b;
+        Self {
+            a,
+            b,
+            c,
+            d,
+            sg: if a == (b + 1) % 3 { -1.0 } else { 1.0 },
+            proper: a == c,
+        }
+    }
+}
+
+/// Sines and cosines of `eta`, per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct TrigL<L: Lane> {
+    /// `cos(eta_i)`.
+    pub c: V3<L>,
+    /// `sin(eta_i)`.
+    pub s: V3<L>,
+}
+
+impl<L: Lane> TrigL<L> {
+    /// Evaluates them with the vectorized [`sin_cos`].
+    #[inline(always)]
+    pub fn new(eta: V3<L>) -> Self {
+        let (s0, c0) = sin_cos(eta[0]);
+        let (s1, c1) = sin_cos(eta[1]);
+        let (s2, c2) = sin_cos(eta[2]);
+        Self {
+            c: [c0, c1, c2],
+            s: [s0, s1, s2],
+        }
+    }
+}
+
+/// `R_k(t) v` for `(c, s) = (cos t, sin t)` (`R_k(t)^T v` with `s` negated), as
+/// `sequence.rs`.
+#[inline(always)]
+pub fn rotate<L: Lane>(k: usize, c: L, s: L, v: V3<L>) -> V3<L> {
+    let i = (k + 1) % 3;
+    let j = (k + 2) % 3;
+    let mut out = v;
+    out[i] = c.mul_add(v[i], -(s * v[j]));
+    out[j] = s.mul_add(v[i], c * v[j]);
+    out
+}
+
+/// `e_k`.
+#[inline(always)]
+pub fn unit<L: Lane>(k: usize) -> V3<L> {
+    let mut e = [L::splat(0.0); 3];
+    e[k] = L::splat(1.0);
+    e
+}
+
+/// `a . b`.
+#[inline(always)]
+pub fn dot<L: Lane>(a: &V3<L>, b: &V3<L>) -> L {
+    a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0]))
+}
+
+/// `a x b`.
+#[inline(always)]
+pub fn cross<L: Lane>(a: &V3<L>, b: &V3<L>) -> V3<L> {
+    [
+        a[1].mul_add(b[2], -(a[2] * b[1])),
+        a[2].mul_add(b[0], -(a[0] * b[2])),
+        a[0].mul_add(b[1], -(a[1] * b[0])),
+    ]
+}
+
+/// `v x e_k` (exact: a permutation with one sign change).
+#[inline(always)]
+pub fn cross_unit<L: Lane>(v: &V3<L>, k: usize) -> V3<L> {
+    let i = (k + 1) % 3;
+    let j = (k + 2) % 3;
+    let mut out = [L::splat(0.0); 3];
+    out[i] = v[j];
+    out[j] = -v[i];
+    out
+}
+
+/// `e_k x v`.
+#[inline(always)]
+pub fn unit_cross<L: Lane>(k: usize, v: &V3<L>) -> V3<L> {
+    let i = (k + 1) % 3;
+    let j = (k + 2) % 3;
+    let mut out = [L::splat(0.0); 3];
+    out[i] = -v[j];
+    out[j] = v[i];
+    out
+}
+
+/// `a s + b`.
+#[inline(always)]
+pub fn axpy<L: Lane>(a: &V3<L>, s: L, b: &V3<L>) -> V3<L> {
+    [
+        a[0].mul_add(s, b[0]),
+        a[1].mul_add(s, b[1]),
+        a[2].mul_add(s, b[2]),
+    ]
+}
+
+/// `a s`.
+#[inline(always)]
+pub fn scale<L: Lane>(a: &V3<L>, s: L) -> V3<L> {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+/// `a + b`.
+#[inline(always)]
+pub fn add<L: Lane>(a: &V3<L>, b: &V3<L>) -> V3<L> {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+/// `a - b`.
+#[inline(always)]
+pub fn sub<L: Lane>(a: &V3<L>, b: &V3<L>) -> V3<L> {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// `M v` for `M` given by its columns.
+#[inline(always)]
+pub fn mat_vec<L: Lane>(m: &[V3<L>; 3], v: &V3<L>) -> V3<L> {
+    let row = |i: usize| m[2][i].mul_add(v[2], m[1][i].mul_add(v[1], m[0][i] * v[0]));
+    [row(0), row(1), row(2)]
+}
+
+/// The kinematics at one state per lane.
+pub struct Kin<'a, L: Lane> {
+    ax: &'a Axes,
+    t: &'a TrigL<L>,
+    /// `sg sin(eta2)`.
+    sgs2: L,
+    /// `1 / cos(eta2)` (Tait-Bryan) or `1 / (sg sin(eta2))` (proper Euler): `+-1 / det W`.
+    inv: L,
+}
+
+impl<'a, L: Lane> Kin<'a, L> {
+    /// For sequence `ax` at the angles whose sines and cosines are `t`.
+    #[inline(always)]
+    pub fn new(ax: &'a Axes, t: &'a TrigL<L>) -> Self {
+        let sgs2 = t.s[1] * L::splat(ax.sg);
+        Self {
+            ax,
+            t,
+            sgs2,
+            inv: L::splat(1.0) / if ax.proper { sgs2 } else { t.c[1] },
+        }
+    }
+
+    /// `R(eta) v`.
+    #[inline(always)]
+    pub fn r_mul(&self, v: V3<L>) -> V3<L> {
+        let (ax, t) = (self.ax, self.t);
+        let v = rotate(ax.c, t.c[0], t.s[0], v);
+        let v = rotate(ax.b, t.c[1], t.s[1], v);
+        rotate(ax.a, t.c[2], t.s[2], v)
+    }
+
+    /// `R(eta)^T v`.
+    #[inline(always)]
+    pub fn r_t_mul(&self, v: V3<L>) -> V3<L> {
+        let (ax, t) = (self.ax, self.t);
+        let v = rotate(ax.a, t.c[2], -t.s[2], v);
+        let v = rotate(ax.b, t.c[1], -t.s[1], v);
+        rotate(ax.c, t.c[0], -t.s[0], v)
+    }
+
+    /// `R_c(eta1) v`.
+    #[inline(always)]
+    fn rc(&self, v: V3<L>) -> V3<L> {
+        rotate(self.ax.c, self.t.c[0], self.t.s[0], v)
+    }
+
+    /// `R_c(eta1)^T v`.
+    #[inline(always)]
+    fn rc_t(&self, v: V3<L>) -> V3<L> {
+        rotate(self.ax.c, self.t.c[0], -self.t.s[0], v)
+    }
+
+    /// `x1 e_c + x2 e_b + x3 g`.
+    #[inline(always)]
+    fn combine(&self, x: &V3<L>) -> V3<L> {
+        let ax = self.ax;
+        let mut y = [L::splat(0.0); 3];
+        y[ax.b] = x[1];
+        y[ax.a] = x[2] * self.t.c[1];
+        y[ax.d] = x[2] * self.sgs2;
+        y[ax.c] = y[ax.c] + x[0];
+        y
+    }
+
+    /// `W(eta) x` (paper eq. 9: `omega = W eta_dot`).
+    #[inline(always)]
+    pub fn w_mul(&self, x: &V3<L>) -> V3<L> {
+        self.rc_t(self.combine(x))
+    }
+
+    /// `W(eta)^T z`.
+    #[inline(always)]
+    pub fn w_t_mul(&self, z: &V3<L>) -> V3<L> {
+        let ax = self.ax;
+        let y = self.rc(*z);
+        [
+            y[ax.c],
+            y[ax.b],
+            self.t.c[1].mul_add(y[ax.a], self.sgs2 * y[ax.d]),
+        ]
+    }
+
+    /// `W(eta)^-1 w` (paper eq. 10); infinite or NaN where `W` is singular.
+    #[inline(always)]
+    pub fn w_inv_mul(&self, w: &V3<L>) -> V3<L> {
+        let ax = self.ax;
+        let y = self.rc(*w);
+        if ax.proper {
+            let x3 = y[ax.d] * self.inv;
+            [(-self.t.c[1]).mul_add(x3, y[ax.a]), y[ax.b], x3]
+        } else {
+            let x3 = y[ax.a] * self.inv;
+            [(-self.sgs2).mul_add(x3, y[ax.d]), y[ax.b], x3]
+        }
+    }
+
+    /// `W(eta)^-T r`: `R_c^T z` with `[e_c, e_b, g]^T z = r`.
+    #[inline(always)]
+    pub fn w_inv_t_mul(&self, r: &V3<L>) -> V3<L> {
+        let ax = self.ax;
+        let mut z = [L::splat(0.0); 3];
+        z[ax.b] = r[1];
+        if ax.proper {
+            z[ax.a] = r[0];
+            z[ax.d] = (-self.t.c[1]).mul_add(r[0], r[2]) * self.inv;
+        } else {
+            z[ax.c] = r[0];
+            z[ax.a] = (-self.sgs2).mul_add(r[0], r[2]) * self.inv;
+        }
+        self.rc_t(z)
+    }
+
+    /// The three columns of `W`.
+    #[inline(always)]
+    pub fn w_columns(&self) -> [V3<L>; 3] {
+        let ax = self.ax;
+        let mut g = [L::splat(0.0); 3];
+        g[ax.a] = self.t.c[1];
+        g[ax.d] = self.sgs2;
+        [unit(ax.c), self.rc_t(unit(ax.b)), self.rc_t(g)]
+    }
+
+    /// `R_c^T dg/d eta2 = R_c^T (-sin(eta2) e_a + sg cos(eta2) e_d)`, the third column of
+    /// `dW/d eta2` (its other columns are zero).
+    #[inline(always)]
+    pub fn w_partial2_col3(&self) -> V3<L> {
+        let ax = self.ax;
+        let mut g = [L::splat(0.0); 3];
+        g[ax.a] = -self.t.s[1];
+        g[ax.d] = self.t.c[1] * L::splat(ax.sg);
+        self.rc_t(g)
+    }
+
+    /// The axis `c` (`W`'s first column is `e_c`).
+    #[inline(always)]
+    pub fn axis_c(&self) -> usize {
+        self.ax.c
+    }
+}

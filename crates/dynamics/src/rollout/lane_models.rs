@@ -1,0 +1,285 @@
+//! The three models of `models/*.rs`, per lane (structure of arrays), for the fast kernels.
+//!
+//! These are the reference equations written over [`Lane`] vectors, with `R` and `W` applied
+//! rotation by rotation ([`Kin`]) instead of as matrices. `models/*.rs` stay the reference,
+//! with the paper's equation numbers; `crates/dynamics/tests/simd_kernels.rs` checks each
+//! function here against them. They differ from the reference by rounding only (fused
+//! multiply-adds, the vectorized `sin_cos`, the order of the algebra).
+
+// Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::Matrix3;
+
+use super::kin::{
+    add, axpy, cross, cross_unit, dot, mat_vec, scale, sub, unit, unit_cross, Axes, Kin, TrigL, V3,
+};
+use super::lanes::Lane;
+use crate::models::ModelOptions;
+use crate::vehicle::{RigidBody, Vehicle};
+
+/// A state per lane: `x[i]` holds component `i` of every lane's state.
+pub type X<L> = [L; 12];
+
+/// The vehicle parameters of `W` trajectories, one value per lane.
+#[derive(Clone, Debug)]
+pub struct Params<L: Lane> {
+    /// `1/m`.
+    pub inv_mass: L,
+    /// `g`.
+    pub gravity: L,
+    /// `Jr`.
+    pub rotor_inertia: L,
+    /// `J` (columns).
+    pub inertia: [[L; 3]; 3],
+    /// `J^-1` (columns).
+    pub inertia_inv: [[L; 3]; 3],
+    /// Per rotor: the mixer column `[k, k r_y, -k r_x, -b s]` and the spin `s`.
+    pub rotors: Vec<[L; 5]>,
+}
+
+fn columns<L: Lane>(m: impl Fn(usize) -> Matrix3<f64>) -> [[L; 3]; 3] {
+    std::array::from_fn(|c| std::array::from_fn(|r| L::from_fn(|l| m(l)[(r, c)])))
+}
+
+impl<L: Lane> Params<L> {
+    /// Lane `l` takes the (validated) vehicle `vehicle(l)` with its rigid-body part; every
+    /// lane's vehicle has the same number of rotors.
+    pub fn new<'a>(vehicle: impl Fn(usize) -> (&'a RigidBody, &'a Vehicle)) -> Self {
+        let n = vehicle(0).1.n_rotors();
+        // The mixer columns of `Mixer::new`, plus the spins.
+        let column = |l: usize, i: usize| {
+            let v = vehicle(l).1;
+            let (k, b, r) = (v.k_thrust, v.k_drag, v.rotors[i]);
+            [k, k * r.position.y, -k * r.position.x, -b * r.spin, r.spin]
+        };
+        Self {
+            inv_mass: L::from_fn(|l| 1.0 / vehicle(l).0.mass),
+            gravity: L::from_fn(|l| vehicle(l).0.gravity),
+            rotor_inertia: L::from_fn(|l| vehicle(l).0.rotor_inertia),
+            inertia: columns(|l| vehicle(l).0.inertia),
+            inertia_inv: columns(|l| vehicle(l).0.inertia_inv),
+            rotors: (0..n)
+                .map(|i| std::array::from_fn(|k| L::from_fn(|l| column(l, i)[k])))
+                .collect(),
+        }
+    }
+}
+
+/// Thrust, rotor moment, `Omega_r` and its rate, per lane (`vehicle::Drive`).
+#[derive(Clone, Copy, Debug)]
+pub struct DriveL<L: Lane> {
+    /// `T = k sum u_i^2`.
+    pub thrust: L,
+    /// `M = sum r_i x (k u_i^2 e3) - b sum s_i u_i^2 e3`.
+    pub torque: [L; 3],
+    /// `Omega_r = sum s_i u_i`.
+    pub spin: L,
+    /// `sum s_i u_dot_i`.
+    pub spin_rate: L,
+}
+
+impl<L: Lane> DriveL<L> {
+    /// Mixes rotor speeds `u[i]` (and rates `u_dot[i]` when `with_rate`), as `Mixer::drive`.
+    #[inline(always)]
+    pub fn mix(p: &Params<L>, u: &[L], u_dot: &[L], with_rate: bool) -> Self {
+        let z = L::splat(0.0);
+        let mut d = Self {
+            thrust: z,
+            torque: [z; 3],
+            spin: z,
+            spin_rate: z,
+        };
+        for i in 0..p.rotors.len() {
+            let col = &p.rotors[i];
+            let ui = u[i];
+            let w = ui * ui;
+            d.thrust = col[0].mul_add(w, d.thrust);
+            d.torque[0] = col[1].mul_add(w, d.torque[0]);
+            d.torque[1] = col[2].mul_add(w, d.torque[1]);
+            d.torque[2] = col[3].mul_add(w, d.torque[2]);
+            d.spin = col[4].mul_add(ui, d.spin);
+            if with_rate {
+                d.spin_rate = col[4].mul_add(u_dot[i], d.spin_rate);
+            }
+        }
+        d
+    }
+}
+
+#[inline(always)]
+fn part<L: Lane>(x: &X<L>, k: usize) -> V3<L> {
+    [x[3 * k], x[3 * k + 1], x[3 * k + 2]]
+}
+
+#[inline(always)]
+fn join<L: Lane>(a: V3<L>, b: V3<L>, c: V3<L>, d: V3<L>) -> X<L> {
+    [
+        a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2], d[0], d[1], d[2],
+    ]
+}
+
+/// The total body torque `M + M_g + M_a` (`models::body_torque`).
+#[inline(always)]
+fn body_torque<L: Lane>(p: &Params<L>, o: &ModelOptions, omega: &V3<L>, d: &DriveL<L>) -> V3<L> {
+    let mut m = d.torque;
+    if o.gyroscopic {
+        // omega x e3 = (omega_y, -omega_x, 0)
+        let jr_spin = p.rotor_inertia * d.spin;
+        m[0] = (-jr_spin).mul_add(omega[1], m[0]);
+        m[1] = jr_spin.mul_add(omega[0], m[1]);
+    }
+    if o.rotor_acceleration {
+        m[2] = (-p.rotor_inertia).mul_add(d.spin_rate, m[2]);
+    }
+    m
+}
+
+/// A model's right-hand side and coordinate maps, per lane.
+pub trait LaneModel: Copy + Send + Sync + 'static {
+    /// Native state of canonical `q` (the identity for the Euler-Lagrange models).
+    fn native_from_q<L: Lane>(ax: &Axes, q: &X<L>) -> X<L>;
+    /// Canonical `q` of a native state whose sines and cosines are `t`.
+    fn q_from_native<L: Lane>(ax: &Axes, x: &X<L>, t: &TrigL<L>) -> X<L>;
+    /// Native time derivative at `x` (sines and cosines `t`) under `d`.
+    fn derivative<L: Lane>(
+        p: &Params<L>,
+        o: &ModelOptions,
+        ax: &Axes,
+        x: &X<L>,
+        t: &TrigL<L>,
+        d: &DriveL<L>,
+    ) -> X<L>;
+}
+
+/// Newton-Euler in `[p, eta, v_body, omega_body]` (`models/newton_euler.rs`).
+#[derive(Clone, Copy, Debug)]
+pub struct Ne;
+
+impl LaneModel for Ne {
+    /// `v = R^T p_dot`, `omega = W eta_dot`.
+    #[inline(always)]
+    fn native_from_q<L: Lane>(ax: &Axes, q: &X<L>) -> X<L> {
+        let t = TrigL::new(part(q, 1));
+        let k = Kin::new(ax, &t);
+        let v = k.r_t_mul(part(q, 2));
+        let omega = k.w_mul(&part(q, 3));
+        join(part(q, 0), part(q, 1), v, omega)
+    }
+
+    /// `p_dot = R v`, `eta_dot = W^-1 omega`.
+    #[inline(always)]
+    fn q_from_native<L: Lane>(ax: &Axes, x: &X<L>, t: &TrigL<L>) -> X<L> {
+        let k = Kin::new(ax, t);
+        let p_dot = k.r_mul(part(x, 2));
+        let eta_dot = k.w_inv_mul(&part(x, 3));
+        join(part(x, 0), part(x, 1), p_dot, eta_dot)
+    }
+
+    /// `p_dot = R v`, `eta_dot = W^-1 omega` (eq. 10), `v_dot = (T/m) e3 - omega x v - g R^T e3`
+    /// (eq. 3), `omega_dot = J^-1 (M + M_g - omega x J omega)` (eq. 2).
+    #[inline(always)]
+    fn derivative<L: Lane>(
+        p: &Params<L>,
+        o: &ModelOptions,
+        ax: &Axes,
+        x: &X<L>,
+        t: &TrigL<L>,
+        d: &DriveL<L>,
+    ) -> X<L> {
+        let (v, omega) = (part(x, 2), part(x, 3));
+        let k = Kin::new(ax, t);
+        let p_dot = k.r_mul(v);
+        let eta_dot = k.w_inv_mul(&omega);
+        let r_t_e3 = k.r_t_mul(unit(2));
+        let mut v_dot = axpy(&r_t_e3, -p.gravity, &cross(&v, &omega));
+        v_dot[2] = d.thrust.mul_add(p.inv_mass, v_dot[2]);
+        let m = body_torque(p, o, &omega, d);
+        let gyro = cross(&omega, &mat_vec(&p.inertia, &omega));
+        let omega_dot = mat_vec(&p.inertia_inv, &sub(&m, &gyro));
+        join(p_dot, eta_dot, v_dot, omega_dot)
+    }
+}
+
+/// The right-hand side both Euler-Lagrange models share (`models/lagrange.rs`): generalized
+/// torque `tau = W^T M` (`revised`) or `M`.
+///
+/// With `omega = W eta_dot` and `h = J omega` (see [`Kin`] for the identities):
+/// `W_dot eta_dot = (omega x e_c) eta_dot1 + x2 eta_dot2`, `x2 = eta_dot3 R_c^T dg/d eta2`;
+/// `sum_k (dW/d eta_k)^T h eta_dot_k = W^T (e_c x h) eta_dot1 + (0, 0, R_c^T dg/d eta2 . h) eta_dot2`;
+/// `1/2 grad = ((omega x e_c) . h, x2 . h, 0)`; `C eta_dot = that sum + W^T J W_dot eta_dot - 1/2 grad`.
+#[inline(always)]
+fn lagrange<L: Lane>(
+    p: &Params<L>,
+    o: &ModelOptions,
+    ax: &Axes,
+    x: &X<L>,
+    t: &TrigL<L>,
+    d: &DriveL<L>,
+    revised: bool,
+) -> X<L> {
+    let (p_dot, eta_dot) = (part(x, 2), part(x, 3));
+    let k = Kin::new(ax, t);
+    let c = k.axis_c();
+    let omega = k.w_mul(&eta_dot);
+    let h = mat_vec(&p.inertia, &omega);
+    let a1 = cross_unit(&omega, c);
+    let g2 = k.w_partial2_col3();
+    let a2 = scale(&g2, eta_dot[2]);
+    let w_dot_eta_dot = axpy(&a2, eta_dot[1], &scale(&a1, eta_dot[0]));
+    let mut w_dot_t_h = scale(&k.w_t_mul(&unit_cross(c, &h)), eta_dot[0]);
+    w_dot_t_h[2] = dot(&g2, &h).mul_add(eta_dot[1], w_dot_t_h[2]);
+    let half_grad = [dot(&a1, &h), dot(&a2, &h), L::splat(0.0)];
+    let c_eta_dot = sub(
+        &add(&w_dot_t_h, &k.w_t_mul(&mat_vec(&p.inertia, &w_dot_eta_dot))),
+        &half_grad,
+    );
+    let m = body_torque(p, o, &omega, d);
+    let tau = if revised { k.w_t_mul(&m) } else { m };
+    // eta_ddot = J_R^-1 (tau - C eta_dot) with J_R = W^T J W applied as W^-1 J^-1 W^-T: the
+    // same matrix, without forming J_R (whose condition number grows as 1/det W^2) or
+    // factoring it (three square roots and three divisions per evaluation).
+    let rhs = sub(&tau, &c_eta_dot);
+    let eta_ddot = k.w_inv_mul(&mat_vec(&p.inertia_inv, &k.w_inv_t_mul(&rhs)));
+    // world_acceleration: (T/m) R e3 - g e3
+    let mut p_ddot = scale(&k.r_mul(unit(2)), d.thrust * p.inv_mass);
+    p_ddot[2] = p_ddot[2] - p.gravity;
+    join(p_dot, eta_dot, p_ddot, eta_ddot)
+}
+/// The literature Euler-Lagrange model, `tau = M + M_g` (`models/euler_lagrange.rs`).
+#[derive(Clone, Copy, Debug)]
+pub struct El;
+
+/// The revised Euler-Lagrange model, `tau = W^T (M + M_g)` (`models/revised_euler_lagrange.rs`).
+#[derive(Clone, Copy, Debug)]
+pub struct Rel;
+
+macro_rules! lagrange_model {
+    ($ty:ident, $revised:expr) => {
+        impl LaneModel for $ty {
+            #[inline(always)]
+            fn native_from_q<L: Lane>(_ax: &Axes, q: &X<L>) -> X<L> {
+                *q
+            }
+
+            #[inline(always)]
+            fn q_from_native<L: Lane>(_ax: &Axes, x: &X<L>, _t: &TrigL<L>) -> X<L> {
+                *x
+            }
+
+            #[inline(always)]
+            fn derivative<L: Lane>(
+                p: &Params<L>,
+                o: &ModelOptions,
+                ax: &Axes,
+                x: &X<L>,
+                t: &TrigL<L>,
+                d: &DriveL<L>,
+            ) -> X<L> {
+                lagrange(p, o, ax, x, t, d, $revised)
+            }
+        }
+    };
+}
+lagrange_model!(El, false);
+lagrange_model!(Rel, true);

@@ -1,0 +1,511 @@
+//! Lane vectors: `W` doubles that one instruction advances together (structure of arrays).
+//!
+//! [`Lane`] is implemented by [`F64x8`] (one AVX-512 register) and [`F64x4`] (one AVX2
+//! register) with the `core::arch` intrinsics, so every operation is one vector instruction once
+//! the code is inlined into a kernel compiled with the matching `#[target_feature]`. Every
+//! operation is IEEE-exact per lane (no reassociation, no contraction beyond the explicit
+//! [`Lane::mul_add`]), so a trajectory's result does not depend on its lane, on `W` or on the
+//! instruction set.
+//!
+//! Hot code here and in the kernels is `#[inline(always)]` and avoids `std::array::from_fn` and
+//! iterator adaptors: a helper left out of line is compiled without the kernel's target
+//! features.
+//!
+//! [`sin_cos`] is a vectorized sine and cosine: Cody-Waite reduction by `pi/2` in three parts
+//! with fused multiply-adds, then the fdlibm kernel polynomials on `[-pi/4, pi/4]`. Its error is
+//! below 2 ulp (so far below 1e-14 relative, the project's bound) for `|x| <= 2^20`; lanes
+//! beyond that (or non-finite) fall back to the C library lane by lane, so a lane's result never
+//! depends on the other lanes.
+
+// Hot loops index on purpose: iterator adaptors may stay out of line.
+#![allow(clippy::needless_range_loop)]
+// The AVX-512 intrinsics are stable since Rust 1.89, above the workspace's declared MSRV.
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// `W` doubles advanced together.
+///
+/// The methods are safe to call only on a CPU with the implementing type's features (the
+/// kernels check before they run; tests check [`Lane::supported`]).
+pub trait Lane:
+    Copy
+    + Send
+    + Sync
+    + std::fmt::Debug
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + 'static
+{
+    /// Number of lanes.
+    const W: usize;
+    /// Whether this CPU has the instructions.
+    fn supported() -> bool;
+    /// Every lane `x`.
+    fn splat(x: f64) -> Self;
+    /// Lanes `a[0..W]`.
+    fn load(a: &[f64; 8]) -> Self;
+    /// The lanes in `out[0..W]` (the rest of `out` is left alone).
+    fn store(self, out: &mut [f64; 8]);
+    /// `self * b + c` with one rounding.
+    fn mul_add(self, b: Self, c: Self) -> Self;
+    /// Square root per lane.
+    fn sqrt(self) -> Self;
+    /// `|x|` per lane.
+    fn abs(self) -> Self;
+    /// Bit `l` set where lane `l` of `self` is `< o` (false for NaN).
+    fn lt(self, o: Self) -> u32;
+    /// The quadrant rotation of [`sin_cos`]: with `k` the integer in the low mantissa bits of
+    /// `shifted`, `(sin, cos)` of `x = r + k pi/2` from `(s, c) = (sin r, cos r)`.
+    fn quadrant(shifted: Self, s: Self, c: Self) -> (Self, Self);
+
+    /// Lanes from a function of the lane index.
+    #[inline(always)]
+    fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        let mut a = [0.0; 8];
+        for (l, x) in a.iter_mut().enumerate().take(Self::W) {
+            *x = f(l);
+        }
+        Self::load(&a)
+    }
+
+    /// The lanes as an array (`[..W]` meaningful).
+    #[inline(always)]
+    fn to_array(self) -> [f64; 8] {
+        let mut a = [0.0; 8];
+        self.store(&mut a);
+        a
+    }
+
+    /// Bit `l` set where lane `l` is finite.
+    #[inline(always)]
+    fn finite(self) -> u32 {
+        self.abs().lt(Self::splat(f64::INFINITY))
+    }
+}
+
+/// Bits `0..W` set.
+#[inline(always)]
+pub fn all_lanes<L: Lane>() -> u32 {
+    (1u32 << L::W) - 1
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::Lane;
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// 8 doubles in one AVX-512 register.
+    #[derive(Clone, Copy, Debug)]
+    #[repr(transparent)]
+    pub struct F64x8(__m512d);
+
+    /// 4 doubles in one AVX2 register.
+    #[derive(Clone, Copy, Debug)]
+    #[repr(transparent)]
+    pub struct F64x4(__m256d);
+
+    // SAFETY (every `unsafe` block below): the intrinsics need AVX-512F (`F64x8`) or AVX2 + FMA
+    // (`F64x4`); values of these types are only operated on in kernels that checked the CPU
+    // (see `Lane`), and the loads and stores stay within the `[f64; 8]` they are given.
+    macro_rules! ops {
+        ($t:ident, $add:ident, $sub:ident, $mul:ident, $div:ident) => {
+            impl Add for $t {
+                type Output = Self;
+                #[inline(always)]
+                fn add(self, o: Self) -> Self {
+                    unsafe { Self($add(self.0, o.0)) }
+                }
+            }
+            impl Sub for $t {
+                type Output = Self;
+                #[inline(always)]
+                fn sub(self, o: Self) -> Self {
+                    unsafe { Self($sub(self.0, o.0)) }
+                }
+            }
+            impl Mul for $t {
+                type Output = Self;
+                #[inline(always)]
+                fn mul(self, o: Self) -> Self {
+                    unsafe { Self($mul(self.0, o.0)) }
+                }
+            }
+            impl Div for $t {
+                type Output = Self;
+                #[inline(always)]
+                fn div(self, o: Self) -> Self {
+                    unsafe { Self($div(self.0, o.0)) }
+                }
+            }
+        };
+    }
+    ops!(
+        F64x8,
+        _mm512_add_pd,
+        _mm512_sub_pd,
+        _mm512_mul_pd,
+        _mm512_div_pd
+    );
+    ops!(
+        F64x4,
+        _mm256_add_pd,
+        _mm256_sub_pd,
+        _mm256_mul_pd,
+        _mm256_div_pd
+    );
+
+    impl Neg for F64x8 {
+        type Output = Self;
+        #[inline(always)]
+        fn neg(self) -> Self {
+            unsafe {
+                let sign = _mm512_set1_epi64(i64::MIN);
+                Self(_mm512_castsi512_pd(_mm512_xor_si512(
+                    _mm512_castpd_si512(self.0),
+                    sign,
+                )))
+            }
+        }
+    }
+
+    impl Neg for F64x4 {
+        type Output = Self;
+        #[inline(always)]
+        fn neg(self) -> Self {
+            unsafe { Self(_mm256_xor_pd(self.0, _mm256_set1_pd(-0.0))) }
+        }
+    }
+
+    impl Lane for F64x8 {
+        const W: usize = 8;
+        fn supported() -> bool {
+            is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma")
+        }
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            unsafe { Self(_mm512_set1_pd(x)) }
+        }
+        #[inline(always)]
+        fn load(a: &[f64; 8]) -> Self {
+            unsafe { Self(_mm512_loadu_pd(a.as_ptr())) }
+        }
+        #[inline(always)]
+        fn store(self, out: &mut [f64; 8]) {
+            unsafe { _mm512_storeu_pd(out.as_mut_ptr(), self.0) }
+        }
+        #[inline(always)]
+        fn mul_add(self, b: Self, c: Self) -> Self {
+            unsafe { Self(_mm512_fmadd_pd(self.0, b.0, c.0)) }
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            unsafe { Self(_mm512_sqrt_pd(self.0)) }
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            unsafe { Self(_mm512_abs_pd(self.0)) }
+        }
+        #[inline(always)]
+        fn lt(self, o: Self) -> u32 {
+            unsafe { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0) as u32 }
+        }
+        #[inline(always)]
+        fn quadrant(shifted: Self, s: Self, c: Self) -> (Self, Self) {
+            unsafe {
+                let q = _mm512_castpd_si512(shifted.0);
+                let odd = _mm512_test_epi64_mask(q, _mm512_set1_epi64(1));
+                let sin = _mm512_mask_blend_pd(odd, s.0, c.0);
+                let cos = _mm512_mask_blend_pd(odd, c.0, s.0);
+                let two = _mm512_set1_epi64(2);
+                let sin_flip = _mm512_slli_epi64::<62>(_mm512_and_si512(q, two));
+                let q1 = _mm512_add_epi64(q, _mm512_set1_epi64(1));
+                let cos_flip = _mm512_slli_epi64::<62>(_mm512_and_si512(q1, two));
+                let flip = |v: __m512d, f: __m512i| {
+                    _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(v), f))
+                };
+                (Self(flip(sin, sin_flip)), Self(flip(cos, cos_flip)))
+            }
+        }
+    }
+
+    impl Lane for F64x4 {
+        const W: usize = 4;
+        fn supported() -> bool {
+            is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")
+        }
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            unsafe { Self(_mm256_set1_pd(x)) }
+        }
+        #[inline(always)]
+        fn load(a: &[f64; 8]) -> Self {
+            unsafe { Self(_mm256_loadu_pd(a.as_ptr())) }
+        }
+        #[inline(always)]
+        fn store(self, out: &mut [f64; 8]) {
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) }
+        }
+        #[inline(always)]
+        fn mul_add(self, b: Self, c: Self) -> Self {
+            unsafe { Self(_mm256_fmadd_pd(self.0, b.0, c.0)) }
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            unsafe { Self(_mm256_sqrt_pd(self.0)) }
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            unsafe { Self(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)) }
+        }
+        #[inline(always)]
+        fn lt(self, o: Self) -> u32 {
+            unsafe { _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0)) as u32 }
+        }
+        #[inline(always)]
+        fn quadrant(shifted: Self, s: Self, c: Self) -> (Self, Self) {
+            unsafe {
+                let q = _mm256_castpd_si256(shifted.0);
+                let one = _mm256_set1_epi64x(1);
+                let odd = _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(q, one), one));
+                let sin = _mm256_blendv_pd(s.0, c.0, odd);
+                let cos = _mm256_blendv_pd(c.0, s.0, odd);
+                let two = _mm256_set1_epi64x(2);
+                let sin_flip = _mm256_slli_epi64::<62>(_mm256_and_si256(q, two));
+                let q1 = _mm256_add_epi64(q, one);
+                let cos_flip = _mm256_slli_epi64::<62>(_mm256_and_si256(q1, two));
+                let flip = |v: __m256d, f: __m256i| {
+                    _mm256_castsi256_pd(_mm256_xor_si256(_mm256_castpd_si256(v), f))
+                };
+                (Self(flip(sin, sin_flip)), Self(flip(cos, cos_flip)))
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use x86::{F64x4, F64x8};
+
+/// Lanes at or below this magnitude take the polynomial path of [`sin_cos`].
+pub const SIN_COS_LIMIT: f64 = 1_048_576.0;
+
+// pi/2 = P1 + P2 + P3 (+ 5.6e-50): three doubles, so that `x - k pi/2` stays exact to
+// far below an ulp of the reduced argument for |k| < 2^21.
+const P1: f64 = std::f64::consts::FRAC_PI_2;
+const P2: f64 = 6.123233995736766e-17;
+const P3: f64 = -1.4973849048591698e-33;
+const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
+// 1.5 * 2^52: adding it rounds to the nearest integer and leaves that integer in the low
+// mantissa bits.
+const ROUND: f64 = 6_755_399_441_055_744.0;
+
+// fdlibm __kernel_sin / __kernel_cos minimax coefficients on [-pi/4, pi/4], as published.
+#[allow(clippy::excessive_precision)]
+const S1: f64 = -1.666_666_666_666_663_243_48e-1;
+#[allow(clippy::excessive_precision)]
+const S2: f64 = 8.333_333_333_322_489_461_24e-3;
+#[allow(clippy::excessive_precision)]
+const S3: f64 = -1.984_126_982_985_794_931_34e-4;
+#[allow(clippy::excessive_precision)]
+const S4: f64 = 2.755_731_370_707_006_767_89e-6;
+#[allow(clippy::excessive_precision)]
+const S5: f64 = -2.505_076_025_340_686_341_95e-8;
+#[allow(clippy::excessive_precision)]
+const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+#[allow(clippy::excessive_precision)]
+const C1: f64 = 4.166_666_666_666_660_190_37e-2;
+#[allow(clippy::excessive_precision)]
+const C2: f64 = -1.388_888_888_887_410_957_49e-3;
+#[allow(clippy::excessive_precision)]
+const C3: f64 = 2.480_158_728_947_672_941_78e-5;
+#[allow(clippy::excessive_precision)]
+const C4: f64 = -2.755_731_435_139_066_330_35e-7;
+#[allow(clippy::excessive_precision)]
+const C5: f64 = 2.087_572_321_298_174_827_90e-9;
+#[allow(clippy::excessive_precision)]
+const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+
+/// `(sin x, cos x)` per lane, within 2 ulp for `|x| <= 2^20` (C library beyond).
+///
+/// ```text
+/// k = round(x 2/pi),  r = ((x - k P1) - k P2) - k P3        (three fused multiply-adds;
+///                                                             r = x when every |x| < 0.785)
+/// sin r = r + r^3 (S1 + z S2 + ... + z^5 S6),               z = r^2 (Estrin's scheme)
+/// cos r = 1 - z/2 + z^2 (C1 + z C2 + ... + z^5 C6)          (fdlibm's compensated form)
+/// (sin x, cos x) = (sin r, cos r) rotated by the quadrant k mod 4
+/// ```
+#[inline(always)]
+pub fn sin_cos<L: Lane>(x: L) -> (L, L) {
+    let ax = x.abs();
+    if ax.lt(L::splat(SMALL)) == all_lanes::<L>() {
+        // Every lane has k = 0: r = x + 0 exactly (as `x - 0 P1` below turns -0 into +0) and
+        // no quadrant rotation, so this shortcut gives the same bits as the general path, with
+        // a shorter dependency chain.
+        return kernels(x + L::splat(0.0));
+    }
+    let small = ax.lt(L::splat(SIN_COS_LIMIT * (1.0 + f64::EPSILON)));
+    let shifted = x.mul_add(L::splat(FRAC_2_PI), L::splat(ROUND));
+    let nk = L::splat(ROUND) - shifted;
+    let r = nk.mul_add(L::splat(P1), x);
+    let r = nk.mul_add(L::splat(P2), r);
+    let r = nk.mul_add(L::splat(P3), r);
+    let (s, c) = kernels(r);
+    let (sin, cos) = L::quadrant(shifted, s, c);
+    if small != all_lanes::<L>() {
+        return libm_lanes(x, sin, cos, small);
+    }
+    (sin, cos)
+}
+
+/// Below this `|x|`, `round(x 2/pi) = 0` (`0.785 * 2/pi = 0.49977`).
+const SMALL: f64 = 0.785;
+
+/// `(sin r, cos r)` on `[-pi/4, pi/4]` (Estrin's scheme: shorter dependency chains than
+/// Horner's; a single trajectory is bound by latency).
+#[inline(always)]
+fn kernels<L: Lane>(r: L) -> (L, L) {
+    let z = r * r;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    // sin: r + r z (S1 + z S2 + z^2 (S3 + z S4) + z^4 (S5 + z S6))
+    let s01 = z.mul_add(L::splat(S2), L::splat(S1));
+    let s23 = z.mul_add(L::splat(S4), L::splat(S3));
+    let s45 = z.mul_add(L::splat(S6), L::splat(S5));
+    let ps = z4.mul_add(s45, z2.mul_add(s23, s01));
+    let s = (z * r).mul_add(ps, r);
+    // cos: 1 - z/2 + z^2 (C1 + z C2 + z^2 (C3 + z C4) + z^4 (C5 + z C6)), compensated
+    let c01 = z.mul_add(L::splat(C2), L::splat(C1));
+    let c23 = z.mul_add(L::splat(C4), L::splat(C3));
+    let c45 = z.mul_add(L::splat(C6), L::splat(C5));
+    let pc = z4.mul_add(c45, z2.mul_add(c23, c01));
+    let hz = L::splat(0.5) * z;
+    let w = L::splat(1.0) - hz;
+    let c = w + (((L::splat(1.0) - w) - hz) + z2 * pc);
+    (s, c)
+}
+
+#[cold]
+#[inline(never)]
+fn libm_lanes<L: Lane>(x: L, sin: L, cos: L, small: u32) -> (L, L) {
+    let (x, mut s, mut c) = (x.to_array(), sin.to_array(), cos.to_array());
+    for l in 0..L::W {
+        if small & (1 << l) == 0 {
+            (s[l], c[l]) = x[l].sin_cos();
+        }
+    }
+    (L::load(&s), L::load(&c))
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+
+    fn ulps(a: f64, b: f64) -> f64 {
+        let scale = b.abs().max(f64::MIN_POSITIVE);
+        let ulp = f64::EPSILON * 2f64.powi(scale.log2().floor() as i32);
+        (a - b).abs() / ulp
+    }
+
+    fn check<L: Lane>() {
+        if !L::supported() {
+            return;
+        }
+        let mut worst = 0.0f64;
+        let mut x = 1e-300f64;
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            1e-310,
+            std::f64::consts::FRAC_PI_4,
+            SIN_COS_LIMIT,
+        ];
+        // Log-spaced magnitudes, both signs, plus points next to multiples of pi/2.
+        while x < SIN_COS_LIMIT {
+            xs.push(x);
+            xs.push(-x * 1.0001);
+            x *= 1.0137;
+        }
+        for k in 1..20000 {
+            let m = k as f64 * std::f64::consts::FRAC_PI_2;
+            xs.extend([
+                m,
+                f64::from_bits(m.to_bits() + 1),
+                f64::from_bits(m.to_bits() - 1),
+            ]);
+        }
+        for chunk in xs.chunks(L::W) {
+            let mut a = [0.0; 8];
+            a[..chunk.len()].copy_from_slice(chunk);
+            let (s, c) = sin_cos(L::load(&a));
+            let (s, c) = (s.to_array(), c.to_array());
+            for i in 0..chunk.len() {
+                worst = worst
+                    .max(ulps(s[i], a[i].sin()))
+                    .max(ulps(c[i], a[i].cos()));
+            }
+        }
+        assert!(worst <= 2.0, "worst error {worst} ulp");
+    }
+
+    fn same_bits<L: Lane>() {
+        if !L::supported() {
+            return;
+        }
+        // The small-argument shortcut and the general path agree bit for bit.
+        for &x in &[0.0, -0.0, 1e-300, -0.3, 0.5, 0.78, -0.784_999] {
+            let mut a = [x; 8];
+            let alone = sin_cos(L::load(&a));
+            a[1] = 2.0; // a neighbour that forces the general path
+            let mixed = sin_cos(L::load(&a));
+            assert_eq!(
+                alone.0.to_array()[0].to_bits(),
+                mixed.0.to_array()[0].to_bits(),
+                "{x}"
+            );
+            assert_eq!(
+                alone.1.to_array()[0].to_bits(),
+                mixed.1.to_array()[0].to_bits(),
+                "{x}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_shortcut_is_bit_identical() {
+        same_bits::<F64x4>();
+        same_bits::<F64x8>();
+    }
+
+    #[test]
+    fn sin_cos_within_two_ulp() {
+        check::<F64x4>();
+        check::<F64x8>();
+    }
+
+    #[test]
+    fn large_and_non_finite_fall_back_lane_by_lane() {
+        if !F64x4::supported() {
+            return;
+        }
+        let (s, c) = sin_cos(F64x4::load(&[
+            1e7,
+            f64::NAN,
+            f64::INFINITY,
+            3.0,
+            0.,
+            0.,
+            0.,
+            0.,
+        ]));
+        let (s, c) = (s.to_array(), c.to_array());
+        assert_eq!(s[0], 1e7f64.sin());
+        assert_eq!(c[0], 1e7f64.cos());
+        assert!(s[1].is_nan() && c[2].is_nan());
+        // The other lanes are not affected.
+        let alone = sin_cos(F64x4::splat(3.0)).0.to_array();
+        assert_eq!(s[3], alone[0]);
+    }
+}

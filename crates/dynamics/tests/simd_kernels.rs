@@ -1,0 +1,526 @@
+//! The fast (SIMD) kernels against the scalar reference of `models/*.rs`, and their own
+//! determinism guarantees.
+//!
+//! Tolerance (fast vs reference): the kernels run the reference formulas with fused
+//! multiply-adds and a vectorized `sin_cos` (< 2 ulp), so they differ from the reference by
+//! rounding only. Stated bound, checked below:
+//!
+//! - derivative, per component: `|fast - ref| <= 1e-13 * (1 + |ref|_inf)` (about 450 ulp of the
+//!   largest component; observed a few ulp), for every model, every sequence, random SPD
+//!   inertias and rotor layouts, gyroscopic and rotor-acceleration torques on;
+//! - rollouts of 40 steps, per sample: `|fast - ref| <= 1e-11 * (1 + |ref|_inf)`, every model,
+//!   scheme and sequence (rounding differences grow with the steps; observed around 1e-14).
+//!
+//! Between fast kernels (AVX-512, AVX2, any lane, batch, thread count) results are bit-identical.
+
+use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
+use fastrotor_dynamics::rollout::kin::{Axes, TrigL};
+use fastrotor_dynamics::rollout::lane_models::{DriveL, El, LaneModel, Ne, Params, Rel};
+use fastrotor_dynamics::rollout::lanes::{F64x4, Lane};
+use fastrotor_dynamics::rollout::Kernel;
+use fastrotor_dynamics::{
+    EulerLagrange, EulerSequence, HeldBatch, Model, ModelKind, ModelOptions, NewtonEuler, Record,
+    RevisedEulerLagrange, Rotor, Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Vehicle,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const W: usize = 4;
+
+fn fast_kernels() -> Vec<Kernel> {
+    [Kernel::Avx2, Kernel::Avx512]
+        .into_iter()
+        .filter(|k| k.is_supported())
+        .collect()
+}
+
+fn random_vehicle(rng: &mut ChaCha8Rng) -> Vehicle {
+    let a = Matrix3::from_fn(|_, _| rng.random_range(-0.3..0.3));
+    let inertia = (a * a.transpose() + Matrix3::identity()) * rng.random_range(0.005..0.03);
+    let n = rng.random_range(3..9);
+    let rotors = (0..n)
+        .map(|i| {
+            let az = i as f64 * std::f64::consts::TAU / n as f64 + rng.random_range(-0.2..0.2);
+            let arm = rng.random_range(0.1..0.4);
+            Rotor::new(
+                Vector3::new(
+                    arm * az.cos(),
+                    arm * az.sin(),
+                    rng.random_range(-0.05..0.05),
+                ),
+                if i % 2 == 0 { 1.0 } else { -1.0 },
+            )
+        })
+        .collect();
+    Vehicle {
+        mass: rng.random_range(0.3..3.0),
+        inertia,
+        rotors,
+        k_thrust: rng.random_range(1e-6..2e-5),
+        k_drag: rng.random_range(1e-8..5e-7),
+        rotor_inertia: rng.random_range(1e-5..1e-4),
+        gravity: 9.81,
+    }
+}
+
+/// A state with the middle angle at least 0.3 rad from its singular value.
+fn random_state(rng: &mut ChaCha8Rng, seq: EulerSequence) -> State {
+    let mut q = State::from_fn(|_, _| rng.random_range(-2.0..2.0));
+    let centre = if seq.is_proper() {
+        std::f64::consts::FRAC_PI_2
+    } else {
+        0.0
+    };
+    q[4] = centre + rng.random_range(-1.2..1.2);
+    q
+}
+
+fn close(fast: &[f64], reference: &[f64], rel: f64, what: &str) -> f64 {
+    let scale = 1.0 + reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let worst = fast
+        .iter()
+        .zip(reference)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f64, f64::max);
+    assert!(
+        worst <= rel * scale,
+        "{what}: max difference {worst:e} > {rel:e} * {scale:e}"
+    );
+    worst / scale
+}
+
+fn lane_derivative<M: LaneModel>(
+    seq: EulerSequence,
+    veh: &[Vehicle; W],
+    opts: &ModelOptions,
+    q: &[State; W],
+    u: &[Vec<f64>; W],
+    u_dot: &[Vec<f64>; W],
+) -> [State; W] {
+    let bodies: Vec<_> = veh.iter().map(|v| v.body().unwrap()).collect();
+    let p = Params::<F64x4>::new(|l| (&bodies[l], &veh[l]));
+    let ax = Axes::new(seq);
+    let ql: [F64x4; 12] = std::array::from_fn(|i| F64x4::from_fn(|l| q[l][i]));
+    let x = M::native_from_q(&ax, &ql);
+    let n = veh[0].n_rotors();
+    let ul: Vec<F64x4> = (0..n).map(|i| F64x4::from_fn(|l| u[l][i])).collect();
+    let rl: Vec<F64x4> = (0..n).map(|i| F64x4::from_fn(|l| u_dot[l][i])).collect();
+    let d = DriveL::mix(&p, &ul, &rl, opts.rotor_acceleration);
+    let t = TrigL::new([x[3], x[4], x[5]]);
+    let xd = M::derivative(&p, opts, &ax, &x, &t, &d);
+    let xd = xd.map(|v| v.to_array());
+    std::array::from_fn(|l| State::from_fn(|i, _| xd[i][l]))
+}
+
+/// Native derivatives, lane form vs `Model::derivative`, at native states.
+#[test]
+fn derivatives_agree_with_the_reference_models() {
+    if !F64x4::supported() {
+        eprintln!("no AVX2 + FMA on this CPU: nothing to compare");
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut worst = 0.0f64;
+    for seq in EulerSequence::ALL {
+        for rotor_acceleration in [false, true] {
+            let opts = ModelOptions {
+                sequence: seq,
+                gyroscopic: true,
+                rotor_acceleration,
+            };
+            for _ in 0..25 {
+                let n = rng.random_range(3..9);
+                let veh: [Vehicle; W] = std::array::from_fn(|_| loop {
+                    let v = random_vehicle(&mut rng);
+                    if v.n_rotors() == n {
+                        break v;
+                    }
+                });
+                let q: [State; W] = std::array::from_fn(|_| random_state(&mut rng, seq));
+                let u: [Vec<f64>; W] =
+                    std::array::from_fn(|_| (0..n).map(|_| rng.random_range(0.0..900.0)).collect());
+                let ud: [Vec<f64>; W] = std::array::from_fn(|_| {
+                    (0..n).map(|_| rng.random_range(-500.0..500.0)).collect()
+                });
+                for kind in ModelKind::ALL {
+                    let fast = match kind {
+                        ModelKind::NewtonEuler => {
+                            lane_derivative::<Ne>(seq, &veh, &opts, &q, &u, &ud)
+                        }
+                        ModelKind::EulerLagrange => {
+                            lane_derivative::<El>(seq, &veh, &opts, &q, &u, &ud)
+                        }
+                        ModelKind::RevisedEulerLagrange => {
+                            lane_derivative::<Rel>(seq, &veh, &opts, &q, &u, &ud)
+                        }
+                    };
+                    for l in 0..W {
+                        let body = veh[l].body().unwrap();
+                        let drive = veh[l]
+                            .mixer()
+                            .unwrap()
+                            .drive_with_rate(|i| u[l][i], |i| ud[l][i]);
+                        let reference = match kind {
+                            ModelKind::NewtonEuler => {
+                                let m = NewtonEuler::new(body, opts);
+                                m.derivative(&m.native_from_q(&q[l]), &drive)
+                            }
+                            ModelKind::EulerLagrange => {
+                                EulerLagrange::new(body, opts).derivative(&q[l], &drive)
+                            }
+                            ModelKind::RevisedEulerLagrange => {
+                                RevisedEulerLagrange::new(body, opts).derivative(&q[l], &drive)
+                            }
+                        };
+                        let what = format!("{kind} {seq} lane {l}");
+                        worst = worst.max(close(
+                            fast[l].as_slice(),
+                            reference.as_slice(),
+                            1e-13,
+                            &what,
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("worst relative derivative difference {worst:e}");
+}
+
+fn config(model: ModelKind, scheme: Scheme, seq: EulerSequence, record: Record) -> SimConfig {
+    SimConfig {
+        model,
+        scheme,
+        dt: 0.01,
+        options: ModelOptions {
+            sequence: seq,
+            ..ModelOptions::default()
+        },
+        record,
+        ..SimConfig::default()
+    }
+}
+
+/// Rollouts: fast vs reference for every model, scheme and sequence, with a shared sinusoid and
+/// with per-trajectory held inputs.
+#[test]
+fn rollouts_agree_with_the_reference() {
+    let kernels = fast_kernels();
+    if kernels.is_empty() {
+        eprintln!("no fast kernel on this CPU: nothing to compare");
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let steps = 40;
+    let batch = 6;
+    let mut worst = 0.0f64;
+    for seq in EulerSequence::ALL {
+        let q0: Vec<State> = (0..batch)
+            .map(|_| {
+                let mut q = random_state(&mut rng, seq);
+                // Moderate rates so the short rollout stays away from the singularity.
+                for i in 6..12 {
+                    q[i] *= 0.25;
+                }
+                q
+            })
+            .collect();
+        let veh = Vehicle::paper();
+        let held: Vec<f64> = (0..batch * steps * 4)
+            .map(|_| rng.random_range(440.0..520.0))
+            .collect();
+        let held = HeldBatch::new(&held, batch, steps, 4).unwrap();
+        for model in ModelKind::ALL {
+            for scheme in Scheme::ALL {
+                let sim =
+                    Simulator::new(veh.clone(), config(model, scheme, seq, Record::All)).unwrap();
+                let reference = sim.clone().with_kernel(Kernel::Reference).unwrap();
+                let (r1, o1) = reference
+                    .rollout_batch(&q0, &Shared(Sinusoid::paper()), steps, Some(1))
+                    .unwrap();
+                let (r2, o2) = reference.rollout_batch(&q0, &held, steps, Some(1)).unwrap();
+                assert!(
+                    o1.iter().chain(&o2).all(|o| o.is_ok()),
+                    "{model} {scheme} {seq}"
+                );
+                for &k in &kernels {
+                    let fast = sim.clone().with_kernel(k).unwrap();
+                    let (f1, p1) = fast
+                        .rollout_batch(&q0, &Shared(Sinusoid::paper()), steps, Some(1))
+                        .unwrap();
+                    let (f2, p2) = fast.rollout_batch(&q0, &held, steps, Some(1)).unwrap();
+                    assert!(p1.iter().chain(&p2).all(|o| o.is_ok()));
+                    let per = (steps + 1) * 12;
+                    for b in 0..batch {
+                        let s = b * per..(b + 1) * per;
+                        let what = format!("{model} {scheme} {seq} {k:?} trajectory {b}");
+                        for (f, r) in [(&f1, &r1), (&f2, &r2)] {
+                            for (fs, rs) in f[s.clone()].chunks(12).zip(r[s.clone()].chunks(12)) {
+                                worst = worst.max(close(fs, rs, 1e-11, &what));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("worst relative rollout difference {worst:e}");
+}
+
+/// The fast kernels agree with each other bit for bit, whatever the thread count, and a
+/// trajectory alone equals the same trajectory inside a batch.
+#[test]
+fn fast_kernels_are_deterministic() {
+    let kernels = fast_kernels();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let batch = 37;
+    let steps = 60;
+    let q0: Vec<State> = (0..batch)
+        .map(|_| {
+            let mut q = random_state(&mut rng, EulerSequence::Zyx) * 0.3;
+            q[4] *= 0.5;
+            q
+        })
+        .collect();
+    for model in ModelKind::ALL {
+        let sim = Simulator::new(
+            Vehicle::paper(),
+            config(model, Scheme::Ode4, EulerSequence::Zyx, Record::All),
+        )
+        .unwrap();
+        let mut previous: Option<Vec<f64>> = None;
+        for &k in &kernels {
+            let fast = sim.clone().with_kernel(k).unwrap();
+            let input = Shared(Sinusoid::paper());
+            let (one, _) = fast.rollout_batch(&q0, &input, steps, Some(1)).unwrap();
+            let (two, _) = fast.rollout_batch(&q0, &input, steps, Some(2)).unwrap();
+            assert!(one == two, "{model} {k:?}: 1 vs 2 threads");
+            let per = (steps + 1) * 12;
+            for b in [0, 5, 36] {
+                let alone = fast.rollout(&q0[b], &Sinusoid::paper(), steps).unwrap();
+                assert!(
+                    alone[..] == one[b * per..(b + 1) * per],
+                    "{model} {k:?}: alone vs batch"
+                );
+            }
+            if let Some(p) = &previous {
+                assert!(*p == one, "{model}: kernels differ");
+            }
+            previous = Some(one);
+        }
+    }
+}
+
+/// Per-trajectory vehicles equal separate shared-vehicle rollouts, bit for bit, on every kernel.
+#[test]
+fn per_trajectory_vehicles_equal_separate_runs() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let batch = 11;
+    let steps = 50;
+    let vehicles: Vec<Vehicle> = (0..batch)
+        .map(|_| loop {
+            let v = random_vehicle(&mut rng);
+            if v.n_rotors() == 4 {
+                break v;
+            }
+        })
+        .collect();
+    let q0: Vec<State> = (0..batch)
+        .map(|_| random_state(&mut rng, EulerSequence::Zyx) * 0.2)
+        .collect();
+    // Around each vehicle's hover speed.
+    let held: Vec<f64> = (0..batch * steps * 4)
+        .map(|i| vehicles[i / (steps * 4)].hover_speed() * rng.random_range(0.97..1.03))
+        .collect();
+    let held = HeldBatch::new(&held, batch, steps, 4).unwrap();
+    let mut kernels = fast_kernels();
+    kernels.push(Kernel::Reference);
+    for model in ModelKind::ALL {
+        let cfg = config(model, Scheme::Ode3, EulerSequence::Zyx, Record::All);
+        for &k in &kernels {
+            let sim = Simulator::new(Vehicle::paper(), cfg)
+                .unwrap()
+                .with_kernel(k)
+                .unwrap();
+            let (q, outcomes) = sim
+                .rollout_batch_vehicles(&vehicles, &q0, &held, steps, Some(2))
+                .unwrap();
+            assert!(outcomes.iter().filter(|o| o.is_ok()).count() >= batch / 2);
+            let per = (steps + 1) * 12;
+            for b in 0..batch {
+                let alone = Simulator::new(vehicles[b].clone(), cfg)
+                    .unwrap()
+                    .with_kernel(k)
+                    .unwrap();
+                let (qb, ob) = alone
+                    .rollout_batch(&q0[b..b + 1], &held_row(&held, b, steps), steps, Some(1))
+                    .unwrap();
+                let batch_b = &q[b * per..(b + 1) * per];
+                if let Some(i) = (0..per).find(|&i| qb[i].to_bits() != batch_b[i].to_bits()) {
+                    panic!("{model} {k:?} trajectory {b}: sample {} component {}: alone {} vs batch {} ({:?} vs {:?})", i / 12, i % 12, qb[i], batch_b[i], ob[0], outcomes[b]);
+                }
+                assert_eq!(ob[0].is_ok(), outcomes[b].is_ok());
+            }
+        }
+    }
+    // Rotor counts must match; bad vehicles are named by index.
+    let sim = Simulator::new(Vehicle::paper(), SimConfig::default()).unwrap();
+    let mut bad = vehicles.clone();
+    bad[3].mass = -1.0;
+    let err = sim
+        .rollout_batch_vehicles(&bad, &q0, &held, steps, None)
+        .unwrap_err();
+    assert!(err.to_string().contains("vehicles[3].mass"), "{err}");
+    bad[3] = Vehicle {
+        rotors: bad[3].rotors[..3].to_vec(),
+        ..vehicles[3].clone()
+    };
+    let err = sim
+        .rollout_batch_vehicles(&bad, &q0, &held, steps, None)
+        .unwrap_err();
+    assert!(err.to_string().contains("vehicles[3].rotors"), "{err}");
+}
+
+fn held_row<'a>(
+    held: &'a HeldBatch<'a>,
+    b: usize,
+    _steps: usize,
+) -> Shared<fastrotor_dynamics::HeldSpeeds<'a>> {
+    use fastrotor_dynamics::InputBatch;
+    Shared(held.get(b))
+}
+
+/// `Record::Every(k)` and `Record::Final` equal slices of the full trajectory, bit for bit.
+#[test]
+fn record_every_and_final_are_slices_of_the_full_trajectory() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let batch = 9;
+    let steps = 60;
+    let q0: Vec<State> = (0..batch)
+        .map(|_| random_state(&mut rng, EulerSequence::Zyx) * 0.2)
+        .collect();
+    let mut kernels = fast_kernels();
+    kernels.push(Kernel::Reference);
+    for model in ModelKind::ALL {
+        for &k in &kernels {
+            let run = |record| {
+                let sim = Simulator::new(
+                    Vehicle::paper(),
+                    config(model, Scheme::Ode4, EulerSequence::Zyx, record),
+                )
+                .unwrap()
+                .with_kernel(k)
+                .unwrap();
+                sim.rollout_batch(&q0, &Shared(Sinusoid::paper()), steps, None)
+                    .unwrap()
+                    .0
+            };
+            let all = run(Record::All);
+            let per = (steps + 1) * 12;
+            for every in [1, 3, 20, 60] {
+                let some = run(Record::Every(every));
+                let n = steps / every + 1;
+                for b in 0..batch {
+                    for s in 0..n {
+                        let full = &all[b * per + s * every * 12..][..12];
+                        assert!(
+                            some[(b * n + s) * 12..][..12] == *full,
+                            "{model} {k:?} every {every}"
+                        );
+                    }
+                }
+            }
+            let last = run(Record::Final);
+            for b in 0..batch {
+                assert!(last[b * 12..][..12] == all[b * per + steps * 12..][..12]);
+            }
+        }
+    }
+}
+
+/// A trajectory that reaches the singularity stops with the reference's error (same trajectory
+/// index, step and kind), its samples NaN from there on; the others run on.
+#[test]
+fn singular_trajectories_fail_as_in_the_reference() {
+    let batch = 10;
+    let steps = 200;
+    let mut q0 = vec![State::zeros(); batch];
+    // Pitching up fast: theta reaches pi/2 within the rollout.
+    q0[3][10] = 3.0;
+    q0[7][4] = 1.2;
+    q0[7][10] = 2.0;
+    for model in ModelKind::ALL {
+        let sim = Simulator::new(
+            Vehicle::paper(),
+            config(model, Scheme::Ode4, EulerSequence::Zyx, Record::All),
+        )
+        .unwrap();
+        let (rq, ro) = sim
+            .clone()
+            .with_kernel(Kernel::Reference)
+            .unwrap()
+            .rollout_batch(&q0, &Shared(Sinusoid::paper()), steps, None)
+            .unwrap();
+        for k in fast_kernels() {
+            let (fq, fo) = sim
+                .clone()
+                .with_kernel(k)
+                .unwrap()
+                .rollout_batch(&q0, &Shared(Sinusoid::paper()), steps, None)
+                .unwrap();
+            for b in 0..batch {
+                assert_eq!(ro[b].is_ok(), fo[b].is_ok(), "{model} {k:?} trajectory {b}");
+                // The literature E-L trajectory 7 diverges (eta2 ~ 1e33 before it stops): how
+                // it stops is decided by rounding. N-E and r-E-L reach the singularity smoothly.
+                if model == ModelKind::EulerLagrange {
+                    continue;
+                }
+                match (&ro[b], &fo[b]) {
+                    (Ok(()), Ok(())) => {}
+                    (Err(r), Err(f)) => {
+                        use fastrotor_dynamics::Error::{NonFinite, Singularity};
+                        match (r, f) {
+                            (
+                                Singularity {
+                                    trajectory: t1,
+                                    step: s1,
+                                    ..
+                                },
+                                Singularity {
+                                    trajectory: t2,
+                                    step: s2,
+                                    ..
+                                },
+                            )
+                            | (
+                                NonFinite {
+                                    trajectory: t1,
+                                    step: s1,
+                                    ..
+                                },
+                                NonFinite {
+                                    trajectory: t2,
+                                    step: s2,
+                                    ..
+                                },
+                            ) => assert_eq!((t1, s1), (t2, s2), "{model} {k:?}"),
+                            _ => panic!("{model} {k:?}: {r} vs {f}"),
+                        }
+                    }
+                    (r, f) => panic!("{model} {k:?} trajectory {b}: {r:?} vs {f:?}"),
+                }
+                let per = (steps + 1) * 12;
+                let nan_r = rq[b * per..(b + 1) * per]
+                    .iter()
+                    .filter(|x| x.is_nan())
+                    .count();
+                let nan_f = fq[b * per..(b + 1) * per]
+                    .iter()
+                    .filter(|x| x.is_nan())
+                    .count();
+                assert_eq!(nan_r, nan_f, "{model} {k:?} trajectory {b}");
+            }
+            assert!(fo[3].is_err() && fo[7].is_err() && fo[0].is_ok());
+        }
+    }
+}
