@@ -339,12 +339,13 @@ def claims(results: dict[str, Any]) -> list[Claim]:
                 for m in ("ne", "rel")
             ),
         ))
-    ctl = results.get("control")
-    if ctl and "margins" in ctl:
-        for plant, margins in ctl["margins"].items():
+    ctl = results.get("control") or {}
+    for key, what in (("margins", "all attitude gains scaled"), ("margins_ki", "attitude Ki alone, as the paper")):
+        for plant, margins in ctl.get(key, {}).items():
             if "el" in margins and "rel" in margins:
                 out.append(Claim(
-                    f"Section 4.3: feedback linearization with r-E-L stays stable at higher gains than with E-L ({plant} plant)",
+                    f"Section 4.3: feedback linearization with r-E-L stays stable at higher gains than with E-L "
+                    f"({plant} plant, {what})",
                     margins["rel"] > margins["el"],
                     f"largest stable gain scale: r-E-L {margins['rel']:.4g}, E-L {margins['el']:.4g}",
                 ))
@@ -489,13 +490,20 @@ def write_report(out: Path, results: dict[str, Any], figures: list[str]) -> None
     ctl = r.get("control")
     if ctl:
         L += ["", "## Section 4.3: feedback linearization", ""]
-        if "margins" in ctl:
-            L += ["Largest stable attitude-gain scale (see `fastrotor control`):", "",
-                  "| plant | " + " | ".join(sorted({c for p in ctl["margins"].values() for c in p})) + " |",
-                  "|---|" + "---:|" * len({c for p in ctl["margins"].values() for c in p})]
-            comps = sorted({c for p in ctl["margins"].values() for c in p})
-            for plant, mg in ctl["margins"].items():
+        for key, what in (("margins", "all attitude gains scaled together"), ("margins_ki", "attitude Ki alone")):
+            if key not in ctl:
+                continue
+            comps = sorted({c for p in ctl[key].values() for c in p})
+            L += ["", f"Largest stable gain scale, {what} (see `fastrotor control`):", "",
+                  "| plant | " + " | ".join(comps) + " |", "|---|" + "---:|" * len(comps)]
+            for plant, mg in ctl[key].items():
                 L.append(f"| {plant} | " + " | ".join(f"{mg[c]:.4g}" if c in mg else "n/a" for c in comps) + " |")
+        if "tracking_rmse" in ctl:
+            comps = sorted({c for p in ctl["tracking_rmse"].values() for c in p})
+            L += ["", "Helix position RMSE after the 5 s transient at the nominal gains [m]:", "",
+                  "| plant | " + " | ".join(comps) + " |", "|---|" + "---:|" * len(comps)]
+            for plant, mg in ctl["tracking_rmse"].items():
+                L.append(f"| {plant} | " + " | ".join(fmt(mg[c]) if c in mg else "n/a" for c in comps) + " |")
         if ctl.get("note"):
             L += ["", ctl["note"]]
     if figures:
