@@ -276,6 +276,13 @@ NASTY_STEPS = [
 ]
 
 
+def test_derivative_rejects_a_non_finite_state():
+    q = np.zeros(12)
+    q[7] = np.nan
+    with pytest.raises(ValueError, match=r"q must be finite, got nan at q\[7\]"):
+        fr.Simulator(PAPER).derivative(q, np.full(4, 476.0))
+
+
 def test_thread_count_is_bounded():
     sim = fr.Simulator(PAPER)
     with pytest.raises(ValueError, match="threads"):

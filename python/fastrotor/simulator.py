@@ -449,6 +449,9 @@ class Simulator:
         x = _checks.floats("q", q)
         if x.ndim == 0 or x.shape[-1] != 12:
             raise _checks.shape_error("q", "(..., 12)", x)
+        if not np.isfinite(x).all():
+            bad = np.argwhere(~np.isfinite(x))[0].tolist()
+            raise ValueError(f"q must be finite, got {x[tuple(bad)]} at q{bad}")
         lead = x.shape[:-1]
         n = self.vehicle.n_rotors
         speeds = _checks.floats("u", u)
