@@ -9,7 +9,7 @@ use fastrotor_dynamics::control::{
     Session, SpeedLimits, Status, Summary, Trajectory, YawMode,
 };
 use fastrotor_dynamics::models::lagrange::LagrangeTerms;
-use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
+use fastrotor_dynamics::nalgebra::Vector3;
 use fastrotor_dynamics::{Error, EulerSequence, ModelOptions, State};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
@@ -610,17 +610,7 @@ pub fn attitude_torque<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let comp: Compensation = compensation.parse().map_err(CoreError)?;
     let seq: EulerSequence = sequence.parse().map_err(CoreError)?;
-    let j = contiguous(&inertia, "inertia")?;
-    if j.len() != 9 {
-        return Err(CoreError(Error::shape(
-            "inertia",
-            "(3, 3)",
-            format!("{} values", j.len()),
-        ))
-        .into());
-    }
-    let j = Matrix3::from_row_slice(j);
-    fastrotor_dynamics::vehicle::validate_inertia(&j).map_err(CoreError)?;
+    let j = crate::vehicle::inertia_matrix(&inertia)?;
     let e = contiguous2(&eta, "eta", 3)?;
     let ed = contiguous2(&eta_dot, "eta_dot", 3)?;
     let a = contiguous2(&eta_ddot_cmd, "eta_ddot_cmd", 3)?;

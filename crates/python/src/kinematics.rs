@@ -115,19 +115,7 @@ pub fn coriolis<'py>(
         ))
         .into());
     }
-    let j = inertia
-        .as_slice()
-        .map_err(|_| CoreError(Error::shape("inertia", "contiguous (9,)", "non-contiguous")))?;
-    if j.len() != 9 {
-        return Err(CoreError(Error::shape(
-            "inertia",
-            "(3, 3)",
-            format!("{} values", j.len()),
-        ))
-        .into());
-    }
-    let j = Matrix3::from_row_slice(j);
-    fastrotor_dynamics::vehicle::validate_inertia(&j).map_err(CoreError)?;
+    let j = crate::vehicle::inertia_matrix(&inertia)?;
     let mut out = Vec::with_capacity(e.len() * 3);
     for (x, xd) in e.iter().zip(&ed) {
         out.extend(core_coriolis(seq, &j, x, xd).iter());

@@ -76,6 +76,19 @@ impl VehicleParts<'_> {
     }
 }
 
+/// A validated symmetric positive-definite inertia from a flat row-major (9,) array.
+pub fn inertia_matrix(a: &PyReadonlyArray1<'_, f64>) -> CoreResult<Matrix3<f64>> {
+    let j = a
+        .as_slice()
+        .map_err(|_| Error::shape("inertia", "contiguous (9,)", "non-contiguous"))?;
+    if j.len() != 9 {
+        return Err(Error::shape("inertia", "(3, 3)", format!("{} values", j.len())).into());
+    }
+    let j = Matrix3::from_row_slice(j);
+    fastrotor_dynamics::vehicle::validate_inertia(&j)?;
+    Ok(j)
+}
+
 /// Validates a vehicle (raises `ValueError` naming the first bad field).
 #[pyfunction]
 pub fn validate_vehicle(parts: VehicleParts<'_>) -> PyResult<()> {
