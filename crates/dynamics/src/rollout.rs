@@ -671,15 +671,15 @@ impl Run<'_> {
         let seq = model.options().sequence;
         let with_rate = model.options().rotor_acceleration;
         let mut slot = 0;
-        let mut record = |step: usize, q: &State, out: &mut [f64]| {
-            if self.record.keeps(step, self.steps) {
-                out[slot * 12..slot * 12 + 12].copy_from_slice(q.as_slice());
-                slot += 1;
-            }
+        let mut record = |q: &State, out: &mut [f64]| {
+            out[slot * 12..slot * 12 + 12].copy_from_slice(q.as_slice());
+            slot += 1;
         };
         let result = (|| {
             let mut measure = self.check(seq, q0, 0, None)?;
-            record(0, q0, out);
+            if self.record.keeps(0, self.steps) {
+                record(q0, out);
+            }
             let mut x = model.native_from_q(q0);
             for k in 0..self.steps {
                 let t = k as f64 * self.dt;
@@ -687,16 +687,13 @@ impl Run<'_> {
                     model.derivative(xs, &input.drive(self.mixer, k, ts, with_rate))
                 });
                 let step = k + 1;
-                if !x.iter().all(|v| v.is_finite()) {
-                    return Err(Error::NonFinite {
-                        trajectory: self.trajectory,
-                        step,
-                        time: step as f64 * self.dt,
-                    });
-                }
+                // Finiteness first, then the singularity (native and canonical states both
+                // hold eta in rows 3..6).
                 measure = self.check(seq, &x, step, Some(measure))?;
-                let q = model.q_from_native(&x);
-                record(step, &q, out);
+                // Convert to canonical q only for the samples that are kept.
+                if self.record.keeps(step, self.steps) {
+                    record(&model.q_from_native(&x), out);
+                }
             }
             Ok(())
         })();
