@@ -40,7 +40,7 @@ import numpy as np
 from . import __version__
 from .metrics import BLOCKS, block_rmse
 from .paper import DURATION, PUBLISHED, dt_key, run_models, scenario_input
-from .simulator import MODELS, ORDERS, SCHEMES, Simulator, Sinusoid
+from .simulator import MODELS, ORDERS, SCHEMES, Sinusoid
 from .vehicle import PRESETS, Vehicle
 
 STEP_STUDY_DTS = (0.02, 0.01, 0.005, 0.002, 0.001, 0.0005)
@@ -90,7 +90,6 @@ class Settings:
     sequence: str = "zyx"
     step_dts: tuple[float, ...] = STEP_STUDY_DTS
     substeps: int = 10
-    quick: bool = False
     progress: Callable[[str], None] = field(default=lambda _msg: None)
 
 
@@ -655,7 +654,6 @@ def run(out: Path, preset: str = "paper", quick: bool = False, progress: bool = 
         vehicle=vehicle,
         duration=QUICK_DURATION if quick else DURATION,
         step_dts=QUICK_STEP_STUDY_DTS if quick else STEP_STUDY_DTS,
-        quick=quick,
     )
     tasks = ["model_vs_model", "step_study", "multibody", "rotor_acceleration"] + (["control"] if control else [])
     bar = tqdm(total=len(tasks), desc="fastrotor reproduce", disable=not progress, unit="part")
