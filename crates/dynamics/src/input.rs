@@ -19,6 +19,12 @@ pub trait RotorInput: Sync {
     /// How many steps it covers (`None`: any number).
     fn steps(&self) -> Option<usize>;
 
+    /// The input as a [`Sinusoid`], if it is one: the fast rollout kernels then evaluate it
+    /// in vector lanes rather than asking [`RotorInput::speed`] rotor by rotor.
+    fn as_sinusoid(&self) -> Option<&Sinusoid> {
+        None
+    }
+
     /// Thrust, moment and rotor-speed sums through `mixer`; `with_rate` also sums `u_dot`.
     #[inline(always)]
     fn drive(&self, mixer: &Mixer, step: usize, t: f64, with_rate: bool) -> Drive {
@@ -190,6 +196,9 @@ impl RotorInput for Sinusoid {
     fn steps(&self) -> Option<usize> {
         None
     }
+    fn as_sinusoid(&self) -> Option<&Sinusoid> {
+        Some(self)
+    }
 }
 
 impl<T: RotorInput + ?Sized> RotorInput for &T {
@@ -206,6 +215,9 @@ impl<T: RotorInput + ?Sized> RotorInput for &T {
     }
     fn steps(&self) -> Option<usize> {
         (**self).steps()
+    }
+    fn as_sinusoid(&self) -> Option<&Sinusoid> {
+        (**self).as_sinusoid()
     }
 }
 

@@ -28,8 +28,7 @@
 //! bit for bit.
 //!
 //! Memory: with [`Record::Final`] or [`Record::Every`] a rollout needs `O(B)` memory whatever
-//! the number of steps (the input is evaluated step by step; a shared input is tabulated up
-//! front only for a single chunk of at most 8 trajectories and at most 8 MiB). A stored batch
+//! the number of steps (the input is evaluated step by step). A stored batch
 //! trajectory is written into fresh memory ([`Simulator::rollout_batch`], advised onto
 //! transparent huge pages on Linux) or into a caller's buffer
 //! ([`Simulator::rollout_batch_into`]): reusing one saves the operating system's zeroing of
@@ -38,6 +37,7 @@
 mod kernel;
 #[doc(hidden)]
 pub mod kin;
+mod lane_input;
 #[doc(hidden)]
 pub mod lane_models;
 #[doc(hidden)]

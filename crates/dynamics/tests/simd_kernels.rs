@@ -13,14 +13,17 @@
 //!
 //! Between fast kernels (AVX-512, AVX2, any lane, batch, thread count) results are bit-identical.
 
+use std::f64::consts::FRAC_PI_2;
+
 use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
 use fastrotor_dynamics::rollout::kin::{Axes, TrigL};
 use fastrotor_dynamics::rollout::lane_models::{DriveL, El, LaneModel, Ne, Params, Rel};
-use fastrotor_dynamics::rollout::lanes::{F64x4, Lane};
+use fastrotor_dynamics::rollout::lanes::{F64x4, Lane, Shuffle};
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
     EulerLagrange, EulerSequence, HeldBatch, Model, ModelKind, ModelOptions, NewtonEuler, Record,
-    RevisedEulerLagrange, Rotor, Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Vehicle,
+    RevisedEulerLagrange, Rotor, RotorInput, Scheme, Shared, SimConfig, Simulator, Sinusoid, State,
+    Vehicle,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -523,4 +526,167 @@ fn singular_trajectories_fail_as_in_the_reference() {
             assert!(fo[3].is_err() && fo[7].is_err() && fo[0].is_ok());
         }
     }
+}
+
+/// One sinusoid per trajectory.
+struct Sines(Vec<Sinusoid>);
+
+impl fastrotor_dynamics::InputBatch for Sines {
+    type Item<'a> = &'a Sinusoid;
+    fn len(&self) -> Option<usize> {
+        Some(self.0.len())
+    }
+    fn get(&self, b: usize) -> &Sinusoid {
+        &self.0[b]
+    }
+}
+
+/// A sinusoid that does not say it is one: the kernels ask it rotor by rotor (C library sine).
+struct Opaque(Sinusoid);
+
+impl RotorInput for Opaque {
+    fn n_rotors(&self) -> usize {
+        self.0.n_rotors()
+    }
+    fn speed(&self, i: usize, step: usize, t: f64) -> f64 {
+        self.0.speed(i, step, t)
+    }
+    fn speed_rate(&self, i: usize, step: usize, t: f64) -> f64 {
+        self.0.speed_rate(i, step, t)
+    }
+    fn steps(&self) -> Option<usize> {
+        None
+    }
+}
+
+fn random_sinusoid(rng: &mut ChaCha8Rng, n: usize, hover: f64) -> Sinusoid {
+    let amplitude: Vec<f64> = (0..n).map(|_| rng.random_range(-10.0..10.0)).collect();
+    Sinusoid::new(
+        amplitude
+            .iter()
+            .map(|a| hover * rng.random_range(0.97..1.03) + a.abs())
+            .collect(),
+        amplitude,
+        (0..n).map(|_| rng.random_range(-8.0..8.0)).collect(),
+        (0..n).map(|_| rng.random_range(-4.0..4.0)).collect(),
+    )
+    .unwrap()
+}
+
+/// Sinusoids are evaluated in lanes: packed by rotor when shared, one trajectory per lane when
+/// not. Both give the same bits (alone, in a batch, shared or per trajectory), and agree with
+/// the reference (C library sine) within the rollout tolerance, rotor-acceleration torque
+/// included; an input that is not known to be a sinusoid takes the rotor-by-rotor path.
+#[test]
+fn sinusoids_in_lanes() {
+    let kernels = fast_kernels();
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let batch = 13;
+    let steps = 40;
+    let mut worst = 0.0f64;
+    for seq in [EulerSequence::Zyx, EulerSequence::Xzx, EulerSequence::Yxz] {
+        // 5 rotors: a partial lane group on both instruction sets; 8: two (AVX2) or one.
+        for n in [5, 8] {
+            let veh = loop {
+                let v = random_vehicle(&mut rng);
+                if v.n_rotors() == n {
+                    break v;
+                }
+            };
+            let hover = veh.hover_speed();
+            let sines: Vec<Sinusoid> = (0..batch)
+                .map(|_| random_sinusoid(&mut rng, n, hover))
+                .collect();
+            let q0: Vec<State> = (0..batch)
+                .map(|_| {
+                    // Well inside the regular region: near the singularity the rounding
+                    // differences grow like 1 / det W.
+                    let mut q = random_state(&mut rng, seq);
+                    q[4] = 0.4 * q[4] + 0.6 * if seq.is_proper() { FRAC_PI_2 } else { 0.0 };
+                    for i in 6..12 {
+                        q[i] *= 0.1;
+                    }
+                    q
+                })
+                .collect();
+            for model in ModelKind::ALL {
+                let mut cfg = config(model, Scheme::Ode4, seq, Record::All);
+                cfg.options.rotor_acceleration = true;
+                let sim = Simulator::new(veh.clone(), cfg).unwrap();
+                let reference = sim.clone().with_kernel(Kernel::Reference).unwrap();
+                let per = (steps + 1) * 12;
+                for &k in &kernels {
+                    let fast = sim.clone().with_kernel(k).unwrap();
+                    let (each, outcomes) = fast
+                        .rollout_batch(&q0, &Sines(sines.clone()), steps, Some(2))
+                        .unwrap();
+                    let ok: Vec<usize> = (0..batch).filter(|&b| outcomes[b].is_ok()).collect();
+                    assert!(ok.len() > batch / 2, "{model} {seq} {k:?} {outcomes:?}");
+                    for &b in ok.iter().step_by(3) {
+                        let what = format!("{model} {seq} n={n} {k:?} trajectory {b}");
+                        let row = &each[b * per..(b + 1) * per];
+                        let alone = fast.rollout(&q0[b], &sines[b], steps).unwrap();
+                        assert!(
+                            alone[..] == row[..],
+                            "{what}: alone vs per-trajectory batch"
+                        );
+                        let (shared, _) = fast
+                            .rollout_batch(&q0, &Shared(&sines[b]), steps, Some(1))
+                            .unwrap();
+                        assert!(
+                            shared[b * per..(b + 1) * per] == row[..],
+                            "{what}: shared vs per-trajectory batch"
+                        );
+                        let r = reference.rollout(&q0[b], &sines[b], steps).unwrap();
+                        let opaque = fast.rollout(&q0[b], &Opaque(sines[b].clone()), steps);
+                        for (f, r) in row.chunks(12).zip(r.chunks(12)) {
+                            worst = worst.max(close(f, r, 1e-11, &what));
+                        }
+                        for (f, r) in opaque.unwrap().chunks(12).zip(r.chunks(12)) {
+                            worst = worst.max(close(f, r, 1e-11, &format!("{what} (opaque)")));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("worst relative difference to the reference {worst:e}");
+}
+
+/// A single trajectory's three angles share one `sin_cos`: the same bits as three, for
+/// small, large (C library fallback) and non-finite angles.
+#[test]
+fn solo_trig_equals_three_sin_cos() {
+    fn check<L: Shuffle>() {
+        if !L::supported() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let mut values = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.78,
+            3.0,
+            1e7,
+            -3e6,
+            f64::NAN,
+            f64::INFINITY,
+        ];
+        values.extend((0..300).map(|_| rng.random_range(-40.0..40.0)));
+        for w in values.windows(3) {
+            let eta = [L::splat(w[0]), L::splat(w[1]), L::splat(w[2])];
+            let (a, b) = (TrigL::new(eta), TrigL::new_solo(eta));
+            for i in 0..3 {
+                for (x, y) in [(a.s[i], b.s[i]), (a.c[i], b.c[i])] {
+                    let (x, y) = (x.to_array(), y.to_array());
+                    for l in 0..L::W {
+                        assert_eq!(x[l].to_bits(), y[l].to_bits(), "{w:?} lane {l}");
+                    }
+                }
+            }
+        }
+    }
+    check::<F64x4>();
+    check::<fastrotor_dynamics::rollout::lanes::F64x8>();
 }

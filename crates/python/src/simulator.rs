@@ -8,8 +8,8 @@
 use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
-    Error, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Rotor, RotorInput, Shared,
-    SimConfig, Simulator, Sinusoid, State, Vehicle,
+    Error, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Rotor, Shared, SimConfig,
+    Simulator, Sinusoid, State, Vehicle,
 };
 use numpy::{
     IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
@@ -133,47 +133,6 @@ impl FleetParts<'_> {
                 gravity: g[i],
             })
             .collect())
-    }
-}
-
-/// A [`Sinusoid`] evaluated with fewer sines, to the same bits: a rotor with zero amplitude
-/// is its offset (`offset + 0 sin(.) = offset`), and rotors that share `omega` and `phase` (the
-/// paper's inputs: all four) share the sine, through a one-entry per-thread cache keyed by the
-/// argument's bits. The kernels ask for every rotor at one stage time in a row.
-struct FewerSines(Sinusoid);
-
-thread_local! {
-    static LAST_SINE: std::cell::Cell<(u64, f64)> = const { std::cell::Cell::new((u64::MAX, 0.0)) };
-}
-
-impl RotorInput for FewerSines {
-    fn n_rotors(&self) -> usize {
-        self.0.n_rotors()
-    }
-    #[inline]
-    fn speed(&self, i: usize, _step: usize, t: f64) -> f64 {
-        let s = &self.0;
-        if s.amplitude[i] == 0.0 {
-            return s.offset[i];
-        }
-        let arg = s.omega[i] * t + s.phase[i];
-        let key = arg.to_bits();
-        let sine = LAST_SINE.with(|c| match c.get() {
-            (k, v) if k == key => v,
-            _ => {
-                let v = arg.sin();
-                c.set((key, v));
-                v
-            }
-        });
-        s.offset[i] + s.amplitude[i] * sine
-    }
-    #[inline]
-    fn speed_rate(&self, i: usize, step: usize, t: f64) -> f64 {
-        self.0.speed_rate(i, step, t)
-    }
-    fn steps(&self) -> Option<usize> {
-        None
     }
 }
 
@@ -386,15 +345,7 @@ impl PySimulator {
         let x0 = states(&q0, "q0")?;
         let fleet = vehicles.map(|v| v.build()).transpose()?;
         let input = Sinusoid::new(offset, amplitude, omega, phase).map_err(CoreError)?;
-        self.run(
-            py,
-            &x0,
-            &Shared(FewerSines(input)),
-            steps,
-            threads,
-            fleet,
-            out,
-        )
+        self.run(py, &x0, &Shared(input), steps, threads, fleet, out)
     }
 
     /// Time derivative of canonical q: `q` (M, 12), `u` (M, n_rotors), `u_dot` (M, n_rotors).

@@ -3,13 +3,17 @@
 //! Layout: a batch is cut into *tasks* of up to [`GROUP`] *chunks* of `W` trajectories
 //! (structure of arrays: `x[i]` holds component `i` of `W` states). A task advances its chunks
 //! step by step, so an input shared by the batch (a [`Shared`](crate::Shared) sinusoid, say) is
-//! evaluated once per step for `GROUP * W` trajectories. Each task is one call of a function
-//! compiled for the instruction set ([`Kernel::Avx512`]: `W = 8`, [`Kernel::Avx2`]: `W = 4`)
-//! and monomorphized over the model: the scheme is a runtime tableau and the Euler sequence
-//! ([`Axes`]) is data, except that the paper's `zyx` has kernels of its own with the axes as
-//! constants. Each of the twelve kernels inlines its derivative once, which keeps the compile
-//! time reasonable. Lanes past the end of the batch repeat its last
-//! trajectory and are never recorded.
+//! evaluated, and with a shared vehicle mixed into thrust and moments, once per step for
+//! `GROUP * W` trajectories. A [`Sinusoid`](crate::Sinusoid) input is evaluated in lanes
+//! (`lane_input.rs`); any other input is asked rotor by rotor. Each task is one call of a
+//! function compiled for the instruction set ([`Kernel::Avx512`]: `W = 8`, [`Kernel::Avx2`]:
+//! `W = 4`) and monomorphized over the model: the scheme is a runtime tableau and the Euler
+//! sequence ([`Axes`]) is data, except that the paper's `zyx` has kernels of its own with the
+//! axes as constants. Each kernel inlines its derivative once, which keeps the compile time
+//! reasonable. Lanes past the end of the batch repeat its last trajectory and are never
+//! recorded. A single trajectory (which fills every lane) has 4-wide kernels of its own that
+//! evaluate its three angles' sines and cosines in one vector ([`TrigL::new_solo`]): a lone
+//! trajectory is bound by the floating-point ports, not by memory.
 //!
 //! Determinism: every lane runs the same IEEE operations in the same order, whatever its lane,
 //! chunk, task, thread or instruction set, so a trajectory's samples are bit-identical alone,
@@ -19,13 +23,13 @@
 #![allow(clippy::needless_range_loop)]
 
 use std::mem::MaybeUninit;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
 use super::kin::{Axes, TrigL};
+use super::lane_input::{SineLanes, SineParams};
 use super::lane_models::{DriveL, El, LaneModel, Ne, Params, Rel, X};
-use super::lanes::{all_lanes, Lane};
+use super::lanes::{Lane, Shuffle};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{F64x4, F64x8};
 use super::{check_sample, Kernel, Record};
@@ -40,8 +44,6 @@ use crate::vehicle::{RigidBody, Vehicle};
 pub const GROUP: usize = 8;
 /// Stages of the largest tableau (`ode5`).
 const MAX_STAGES: usize = 6;
-/// Largest per-rollout table of shared input speeds (doubles; 8 MiB).
-const TABLE_MAX: usize = 1 << 20;
 
 /// A Butcher tableau with its stage count at run time.
 #[derive(Clone, Copy, Debug)]
@@ -133,6 +135,9 @@ trait LaneSource: Sync {
         speeds: &mut [[f64; 8]],
         rates: &mut [[f64; 8]],
     );
+    /// Trajectory `b`'s input as per-rotor sinusoid parameters, if it is a
+    /// [`Sinusoid`](crate::Sinusoid).
+    fn sinusoid(&self, b: usize) -> Option<Vec<SineParams>>;
 }
 
 struct Source<'a, B>(&'a B, usize);
@@ -184,6 +189,20 @@ impl<B: InputBatch> LaneSource for Source<'_, B> {
                 }
             }
         }
+    }
+
+    fn sinusoid(&self, b: usize) -> Option<Vec<SineParams>> {
+        let input = self.0.get(b);
+        let s = input.as_sinusoid()?;
+        let n = self.1.min(s.offset.len());
+        Some(
+            (0..n)
+                .map(|i| {
+                    let (a, w) = (s.amplitude[i], s.omega[i]);
+                    [s.offset[i], a, w, s.phase[i], a * w]
+                })
+                .collect(),
+        )
     }
 }
 
@@ -276,32 +295,30 @@ fn isa<M: LaneModel, B: InputBatch, const ZYX: bool>(
     #[cfg(target_arch = "x86_64")]
     match kernel {
         Kernel::Avx512 if outcomes.len() > 4 || !F64x4::supported() => {
-            parallel::<F64x8>(job, src, out, outcomes, |job, src, first, o, r, t| {
+            parallel::<F64x8>(job, src, out, outcomes, |job, src, first, o, r| {
                 // SAFETY: `supported` checked the CPU's features.
-                unsafe { task_avx512::<M, ZYX>(job, src, first, o, r, t) }
+                unsafe { task_avx512::<M, ZYX>(job, src, first, o, r) }
             })
         }
-        _ => parallel::<F64x4>(job, src, out, outcomes, |job, src, first, o, r, t| {
+        // A single trajectory fills every lane: its three angles share one sine and cosine.
+        _ if outcomes.len() == 1 => {
+            parallel::<F64x4>(job, src, out, outcomes, |job, src, first, o, r| {
+                // SAFETY: as below.
+                unsafe { task_avx2::<M, ZYX, true>(job, src, first, o, r) }
+            })
+        }
+        _ => parallel::<F64x4>(job, src, out, outcomes, |job, src, first, o, r| {
             // SAFETY: as above (AVX-512 implies AVX2 and FMA here).
-            unsafe { task_avx2::<M, ZYX>(job, src, first, o, r, t) }
+            unsafe { task_avx2::<M, ZYX, false>(job, src, first, o, r) }
         }),
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (kernel, job, src, out, outcomes);
 }
 
-type TaskFn =
-    fn(&Job<'_>, &dyn LaneSource, usize, &mut [f64], &mut [Result<()>], Option<&InputTable>);
+type TaskFn = fn(&Job<'_>, &dyn LaneSource, usize, &mut [f64], &mut [Result<()>]);
 
-/// A shared input's speeds for every step (as `f64` bits); `ready` steps are complete (the
-/// table could be filled by one thread while another integrates).
-struct InputTable {
-    speeds: Vec<AtomicU64>,
-    rates: Vec<AtomicU64>,
-    ready: AtomicUsize,
-}
-
-fn parallel<L: Lane>(
+fn parallel<L: Shuffle>(
     job: &Job<'_>,
     src: &dyn LaneSource,
     out: &mut [f64],
@@ -318,35 +335,13 @@ fn parallel<L: Lane>(
     let group = (batch / (L::W * 4 * threads)).clamp(1, GROUP);
     let n = group * L::W;
     if batch <= n {
-        // One task: run it here rather than hand it to the pool and wait. It is bound by
-        // latency, and evaluating a shared input (sines) between its steps would lengthen its
-        // chain: while the table stays small, every step's speeds are evaluated up front.
-        let entries = job.tableau.stages * job.fleet.get(0).1.n_rotors();
-        let rate_entries = if job.options.rotor_acceleration {
-            entries
-        } else {
-            0
-        };
-        if src.shared() && job.steps.saturating_mul(entries + rate_entries) <= TABLE_MAX {
-            let atomics = |len: usize| (0..len).map(|_| AtomicU64::new(0)).collect::<Vec<_>>();
-            let table = InputTable {
-                speeds: atomics(job.steps * entries),
-                rates: atomics(job.steps * rate_entries),
-                ready: AtomicUsize::new(0),
-            };
-            let lanes = [0; 8];
-            // Sequentially, on this thread: handing the producer to another thread of the pool
-            // measured slower when the cores are shared (other pools spinning, the GIL's owner).
-            input_table(src, job, &lanes, L::W, entries, rate_entries, &table);
-            task(job, src, 0, out, outcomes, Some(&table));
-            return;
-        }
-        return task(job, src, 0, out, outcomes, None);
+        // One task: run it here rather than hand it to the pool and wait.
+        return task(job, src, 0, out, outcomes);
     }
     out.par_chunks_mut(n * per)
         .zip(outcomes.par_chunks_mut(n))
         .enumerate()
-        .for_each(|(t, (o, r))| task(job, src, t * n, o, r, None));
+        .for_each(|(t, (o, r))| task(job, src, t * n, o, r));
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -357,33 +352,31 @@ fn task_avx512<M: LaneModel, const ZYX: bool>(
     first: usize,
     out: &mut [f64],
     res: &mut [Result<()>],
-    table: Option<&InputTable>,
 ) {
-    task::<M, F64x8, ZYX>(job, src, first, out, res, table)
+    task::<M, F64x8, ZYX, false>(job, src, first, out, res)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
-fn task_avx2<M: LaneModel, const ZYX: bool>(
+fn task_avx2<M: LaneModel, const ZYX: bool, const SOLO: bool>(
     job: &Job<'_>,
     src: &dyn LaneSource,
     first: usize,
     out: &mut [f64],
     res: &mut [Result<()>],
-    table: Option<&InputTable>,
 ) {
-    task::<M, F64x4, ZYX>(job, src, first, out, res, table)
+    task::<M, F64x4, ZYX, SOLO>(job, src, first, out, res)
 }
 
-/// One task: trajectories `first .. first + res.len()` (at most `GROUP * W`).
+/// One task: trajectories `first .. first + res.len()` (at most `GROUP * W`); `SOLO`: a
+/// single trajectory (in every lane).
 #[inline(always)]
-fn task<M: LaneModel, L: Lane, const ZYX: bool>(
+fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
     job: &Job<'_>,
     src: &dyn LaneSource,
     first: usize,
     out: &mut [f64],
     res: &mut [Result<()>],
-    table: Option<&InputTable>,
 ) {
     let w = L::W;
     let seq = job.options.sequence;
@@ -430,68 +423,27 @@ fn task<M: LaneModel, L: Lane, const ZYX: bool>(
         x[c] = M::native_from_q(&ax, &q);
     }
     let shared = src.shared();
-    let entries = tab.stages * n;
-    let rate_entries = if with_rate { entries } else { 0 };
-    // Raw speeds (two buffers: a shared input is evaluated one step ahead, so that its
-    // evaluation overlaps the integration instead of delaying it) and their lanes.
-    let mut raw = [vec![[0.0; 8]; entries], vec![[0.0; 8]; entries]];
-    let mut raw_rates = [vec![[0.0; 8]; rate_entries], vec![[0.0; 8]; rate_entries]];
-    let mut speeds = vec![L::splat(0.0); entries];
-    let mut rates = vec![L::splat(0.0); rate_entries];
-    let stage_times = |k: usize, out: &mut [f64; MAX_STAGES]| {
-        let t = k as f64 * h;
-        for (s, ts) in out[..tab.stages].iter_mut().enumerate() {
-            *ts = t + tab.c[s] * h;
-        }
-    };
+    let mut inputs = Inputs::new(src, &lanes[..chunks], w, n, tab.stages, with_rate);
+    // With a shared input and a shared vehicle, every chunk has the same drive: mixed once.
+    let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
+    let mut drives = [DriveL::zero(); MAX_STAGES];
+    let drives = &mut drives[..tab.stages];
     let mut times = [0.0; MAX_STAGES];
-    let mut next_times = [0.0; MAX_STAGES];
-    if shared && job.steps > 0 && table.is_none() {
-        stage_times(0, &mut times);
-        src.fill(
-            &lanes[0],
-            w,
-            0,
-            &times[..tab.stages],
-            with_rate,
-            &mut raw[0],
-            &mut raw_rates[0],
-        );
-    }
-    // A single task under a shared input may read its speeds from a table (see `parallel`).
-    let table_mode = table.is_some();
-    let mut cur = 0;
     let mut slot = 0;
     for k in 0..=job.steps {
         let keep = job.record.keeps(k, job.steps);
         let last = k == job.steps;
-        stage_times(k, &mut times);
-        let times = &times[..tab.stages];
-        if table_mode && !last {
-            let t = table.expect("table mode");
-            while t.ready.load(Ordering::Acquire) <= k {
-                std::hint::spin_loop();
-            }
-            for j in 0..entries {
-                let bits = t.speeds[k * entries + j].load(Ordering::Relaxed);
-                speeds[j] = L::splat(f64::from_bits(bits));
-            }
-            for j in 0..rate_entries {
-                let bits = t.rates[k * rate_entries + j].load(Ordering::Relaxed);
-                rates[j] = L::splat(f64::from_bits(bits));
-            }
-        } else if shared && !last {
-            for j in 0..entries {
-                speeds[j] = L::splat(raw[cur][j][0]);
-            }
-            for j in 0..rate_entries {
-                rates[j] = L::splat(raw_rates[cur][j][0]);
-            }
-            cur = 1 - cur;
+        let t = k as f64 * h;
+        for (s, ts) in times[..tab.stages].iter_mut().enumerate() {
+            *ts = t + tab.c[s] * h;
         }
-        // Otherwise a shared input's next step is evaluated in the middle of this step's first
-        // chunk (so that the out-of-order core overlaps it with the integration).
-        let mut prefetch = shared && !table_mode && k + 1 < job.steps;
+        let times = &times[..tab.stages];
+        if shared && !last {
+            inputs.step(0, k, times);
+            if same_drive {
+                inputs.mix(&params[0], drives);
+            }
+        }
         let mut any_alive = false;
         for c in 0..chunks {
             if alive[c] == 0 {
@@ -499,13 +451,10 @@ fn task<M: LaneModel, L: Lane, const ZYX: bool>(
             }
             any_alive = true;
             let xc = x[c];
-            let trig = TrigL::new([xc[3], xc[4], xc[5]]);
+            let trig = TrigL::of::<SOLO>([xc[3], xc[4], xc[5]]);
             let m = if proper { trig.s[1] } else { trig.c[1] };
             if k > 0 {
-                let mut finite = all_lanes::<L>();
-                for xi in &xc {
-                    finite &= xi.finite();
-                }
+                let finite = finite(&xc);
                 let regular = sin_tol.lt(m.abs());
                 let crossed = (measure[c] * m).lt(L::splat(0.0));
                 let bad = alive[c] & (!finite | !regular | crossed);
@@ -558,51 +507,12 @@ fn task<M: LaneModel, L: Lane, const ZYX: bool>(
                 continue;
             }
             if !shared {
-                src.fill(
-                    &lanes[c],
-                    w,
-                    k,
-                    times,
-                    with_rate,
-                    &mut raw[0],
-                    &mut raw_rates[0],
-                );
-                for j in 0..entries {
-                    speeds[j] = L::load(&raw[0][j]);
-                }
-                for j in 0..rate_entries {
-                    rates[j] = L::load(&raw_rates[0][j]);
-                }
+                inputs.step(c, k, times);
             }
-            let mut between = || {
-                if prefetch {
-                    prefetch = false;
-                    stage_times(k + 1, &mut next_times);
-                    let (r, rr) = (&mut raw[cur], &mut raw_rates[cur]);
-                    src.fill(
-                        &lanes[0],
-                        w,
-                        k + 1,
-                        &next_times[..tab.stages],
-                        with_rate,
-                        r,
-                        rr,
-                    );
-                }
-            };
-            x[c] = step::<M, L>(
-                job,
-                tab,
-                &params[c],
-                &ax,
-                &xc,
-                &trig,
-                &speeds,
-                &rates,
-                n,
-                with_rate,
-                &mut between,
-            );
+            if !same_drive {
+                inputs.mix(&params[c], drives);
+            }
+            x[c] = step::<M, L, SOLO>(job, tab, &params[c], &ax, &xc, &trig, drives);
         }
         if keep {
             slot += 1;
@@ -613,69 +523,124 @@ fn task<M: LaneModel, L: Lane, const ZYX: bool>(
     }
 }
 
-/// Shared-input speeds (lane 0) of every step and stage, `table[k * entries + s * n + i]` (as
-/// `f64` bits), step by step, publishing the number of steps written in `ready`.
-#[allow(clippy::too_many_arguments)]
-fn input_table(
-    src: &dyn LaneSource,
-    job: &Job<'_>,
-    lanes: &[usize; 8],
+/// The rotor speeds of a task's chunks, step by step.
+struct Inputs<'a, L: Shuffle> {
+    src: &'a dyn LaneSource,
+    lanes: &'a [[usize; 8]],
     w: usize,
-    entries: usize,
-    rate_entries: usize,
-    table: &InputTable,
-) {
-    let tab = &job.tableau;
-    let with_rate = rate_entries > 0;
-    let mut raw = vec![[0.0; 8]; entries];
-    let mut raw_rates = vec![[0.0; 8]; rate_entries];
-    let mut times = [0.0; MAX_STAGES];
-    for k in 0..job.steps {
-        let t0 = k as f64 * job.dt;
-        for (s, ts) in times[..tab.stages].iter_mut().enumerate() {
-            *ts = t0 + tab.c[s] * job.dt;
-        }
-        src.fill(
+    n: usize,
+    with_rate: bool,
+    /// The input is shared by the batch.
+    shared: bool,
+    /// A sinusoid input, in lanes (one for a shared input, else one per chunk); any other
+    /// input is asked rotor by rotor.
+    sines: Vec<Option<SineLanes<L>>>,
+    /// What the source writes (plain doubles, lane `l` of entry `j` in `raw[j][l]`).
+    raw: Vec<[f64; 8]>,
+    raw_rates: Vec<[f64; 8]>,
+    /// `speeds[s * n + i]`: rotor `i` at stage `s` of the current step.
+    speeds: Vec<L>,
+    rates: Vec<L>,
+}
+
+impl<'a, L: Shuffle> Inputs<'a, L> {
+    fn new(
+        src: &'a dyn LaneSource,
+        lanes: &'a [[usize; 8]],
+        w: usize,
+        n: usize,
+        stages: usize,
+        with_rate: bool,
+    ) -> Self {
+        let shared = src.shared();
+        let sines = if shared {
+            vec![src.sinusoid(lanes[0][0]).map(|p| SineLanes::shared(&p))]
+        } else {
+            lanes
+                .iter()
+                .map(|chunk| {
+                    let per: Option<Vec<_>> = (0..w).map(|l| src.sinusoid(chunk[l])).collect();
+                    per.map(|p| SineLanes::per_lane(&p))
+                })
+                .collect()
+        };
+        let entries = stages * n;
+        let rate_entries = if with_rate { entries } else { 0 };
+        Self {
+            src,
             lanes,
             w,
-            k,
-            &times[..tab.stages],
+            n,
             with_rate,
-            &mut raw,
-            &mut raw_rates,
-        );
-        for (x, y) in table.speeds[k * entries..(k + 1) * entries]
-            .iter()
-            .zip(&raw)
-        {
-            x.store(y[0].to_bits(), Ordering::Relaxed);
+            shared,
+            sines,
+            raw: vec![[0.0; 8]; entries],
+            raw_rates: vec![[0.0; 8]; rate_entries],
+            speeds: vec![L::splat(0.0); entries],
+            rates: vec![L::splat(0.0); rate_entries],
         }
-        for (x, y) in table.rates[k * rate_entries..(k + 1) * rate_entries]
-            .iter()
-            .zip(&raw_rates)
-        {
-            x.store(y[0].to_bits(), Ordering::Relaxed);
+    }
+
+    /// The speeds of chunk `c` (any chunk, if shared) at step `k`, stage times `times`.
+    #[inline(always)]
+    fn step(&mut self, c: usize, k: usize, times: &[f64]) {
+        let (n, with_rate) = (self.n, self.with_rate);
+        if let Some(sine) = &self.sines[if self.shared { 0 } else { c }] {
+            return sine.eval(n, times, with_rate, &mut self.speeds, &mut self.rates);
         }
-        table.ready.store(k + 1, Ordering::Release);
+        let (raw, raw_rates) = (&mut self.raw, &mut self.raw_rates);
+        self.src
+            .fill(&self.lanes[c], self.w, k, times, with_rate, raw, raw_rates);
+        for (to, from) in [(&mut self.speeds, raw), (&mut self.rates, raw_rates)] {
+            for j in 0..from.len() {
+                to[j] = if self.shared {
+                    L::splat(from[j][0])
+                } else {
+                    L::load(&from[j])
+                };
+            }
+        }
+    }
+
+    /// The drive of each stage through `p`'s mixer.
+    #[inline(always)]
+    fn mix(&self, p: &Params<L>, drives: &mut [DriveL<L>]) {
+        let n = self.n;
+        for i in 0..drives.len() {
+            let rate = if self.with_rate {
+                &self.rates[i * n..(i + 1) * n]
+            } else {
+                &[]
+            };
+            drives[i] = DriveL::mix(p, &self.speeds[i * n..(i + 1) * n], rate, self.with_rate);
+        }
     }
 }
 
+/// Bit `l` set where every component of lane `l` is finite: `0 x` is zero for a finite `x`,
+/// NaN otherwise, and NaN survives the sum.
+#[inline(always)]
+fn finite<L: Lane>(x: &X<L>) -> u32 {
+    let zero = L::splat(0.0);
+    let mut acc = x[0] * zero;
+    for i in 1..12 {
+        acc = x[i].mul_add(zero, acc);
+    }
+    acc.abs().lt(L::splat(1.0))
+}
+
 /// One Runge-Kutta step of a chunk, as `Tableau::step`: `trig0` are the sines and cosines of
-/// `x` (stage 1 evaluates at `x` itself).
+/// `x` (stage 1 evaluates at `x` itself), `drives[i]` the drive at stage `i`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn step<M: LaneModel, L: Lane>(
+fn step<M: LaneModel, L: Shuffle, const SOLO: bool>(
     job: &Job<'_>,
     tab: &DynTableau,
     p: &Params<L>,
     ax: &Axes,
     x: &X<L>,
     trig0: &TrigL<L>,
-    speeds: &[L],
-    rates: &[L],
-    n: usize,
-    with_rate: bool,
-    between: &mut impl FnMut(),
+    drives: &[DriveL<L>],
 ) -> X<L> {
     let h = job.dt;
     // Stage derivatives; stage i reads only the ones before it, all written.
@@ -697,15 +662,9 @@ fn step<M: LaneModel, L: Lane>(
         let trig = if i == 0 {
             *trig0
         } else {
-            TrigL::new([xi[3], xi[4], xi[5]])
+            TrigL::of::<SOLO>([xi[3], xi[4], xi[5]])
         };
-        let rate = if with_rate {
-            &rates[i * n..(i + 1) * n]
-        } else {
-            &[]
-        };
-        let d = DriveL::mix(p, &speeds[i * n..(i + 1) * n], rate, with_rate);
-        let k = M::derivative(p, &job.options, ax, &xi, &trig, &d);
+        let k = M::derivative(p, &job.options, ax, &xi, &trig, &drives[i]);
         let bi = tab.b[i];
         if bi != 0.0 {
             let f = L::splat(h * bi);
@@ -714,9 +673,6 @@ fn step<M: LaneModel, L: Lane>(
             }
         }
         ks[i].write(k);
-        if i == 0 {
-            between();
-        }
     }
     out
 }

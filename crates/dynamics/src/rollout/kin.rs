@@ -22,7 +22,7 @@
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
 
-use super::lanes::{sin_cos, Lane};
+use super::lanes::{sin_cos, Lane, Shuffle};
 use crate::sequence::EulerSequence;
 
 /// A 3-vector per lane.
@@ -74,6 +74,30 @@ impl<L: Lane> TrigL<L> {
         Self {
             c: [c0, c1, c2],
             s: [s0, s1, s2],
+        }
+    }
+
+}
+
+impl<L: Shuffle> TrigL<L> {
+    /// As [`TrigL::new`] when every lane holds the same angles (a single trajectory): the three
+    /// angles share one [`sin_cos`] (same bits: it is exact per lane), in lanes 0-2.
+    #[inline(always)]
+    pub fn new_solo(eta: V3<L>) -> Self {
+        let (s, c) = sin_cos(L::gather3(eta[0], eta[1], eta[2]));
+        Self {
+            c: [c.broadcast(0), c.broadcast(1), c.broadcast(2)],
+            s: [s.broadcast(0), s.broadcast(1), s.broadcast(2)],
+        }
+    }
+
+    /// [`TrigL::new_solo`] if `SOLO`, else [`TrigL::new`].
+    #[inline(always)]
+    pub fn of<const SOLO: bool>(eta: V3<L>) -> Self {
+        if SOLO {
+            Self::new_solo(eta)
+        } else {
+            Self::new(eta)
         }
     }
 }

@@ -80,16 +80,22 @@ pub struct DriveL<L: Lane> {
 }
 
 impl<L: Lane> DriveL<L> {
-    /// Mixes rotor speeds `u[i]` (and rates `u_dot[i]` when `with_rate`), as `Mixer::drive`.
+    /// No thrust, moment or spin.
     #[inline(always)]
-    pub fn mix(p: &Params<L>, u: &[L], u_dot: &[L], with_rate: bool) -> Self {
+    pub fn zero() -> Self {
         let z = L::splat(0.0);
-        let mut d = Self {
+        Self {
             thrust: z,
             torque: [z; 3],
             spin: z,
             spin_rate: z,
-        };
+        }
+    }
+
+    /// Mixes rotor speeds `u[i]` (and rates `u_dot[i]` when `with_rate`), as `Mixer::drive`.
+    #[inline(always)]
+    pub fn mix(p: &Params<L>, u: &[L], u_dot: &[L], with_rate: bool) -> Self {
+        let mut d = Self::zero();
         for i in 0..p.rotors.len() {
             let col = &p.rotors[i];
             let ui = u[i];

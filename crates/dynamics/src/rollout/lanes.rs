@@ -86,6 +86,14 @@ pub trait Lane:
     }
 }
 
+/// Moves between the lanes of a vector of at least 4 (the kernels' [`F64x4`], [`F64x8`]).
+pub trait Shuffle: Lane {
+    /// Lane 0 of `a`, `b` and `c` in lanes 0, 1 and 2 (the other lanes: lane 0 of `c`).
+    fn gather3(a: Self, b: Self, c: Self) -> Self;
+    /// Every lane: lane `l` of `self` (`l < W`).
+    fn broadcast(self, l: usize) -> Self;
+}
+
 /// Bits `0..W` set.
 #[inline(always)]
 pub fn all_lanes<L: Lane>() -> u32 {
@@ -94,7 +102,7 @@ pub fn all_lanes<L: Lane>() -> u32 {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::Lane;
+    use super::{Lane, Shuffle};
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -232,6 +240,20 @@ mod x86 {
         }
     }
 
+    impl Shuffle for F64x8 {
+        #[inline(always)]
+        fn gather3(a: Self, b: Self, c: Self) -> Self {
+            unsafe {
+                let ab = _mm512_mask_blend_pd(0b0000_0010, a.0, b.0);
+                Self(_mm512_mask_blend_pd(0b1111_1100, ab, c.0))
+            }
+        }
+        #[inline(always)]
+        fn broadcast(self, l: usize) -> Self {
+            unsafe { Self(_mm512_permutexvar_pd(_mm512_set1_epi64(l as i64), self.0)) }
+        }
+    }
+
     impl Lane for F64x4 {
         const W: usize = 4;
         fn supported() -> bool {
@@ -281,6 +303,27 @@ mod x86 {
                     _mm256_castsi256_pd(_mm256_xor_si256(_mm256_castpd_si256(v), f))
                 };
                 (Self(flip(sin, sin_flip)), Self(flip(cos, cos_flip)))
+            }
+        }
+    }
+
+    impl Shuffle for F64x4 {
+        #[inline(always)]
+        fn gather3(a: Self, b: Self, c: Self) -> Self {
+            unsafe {
+                let ab = _mm256_blend_pd::<0b0010>(a.0, b.0);
+                Self(_mm256_blend_pd::<0b1100>(ab, c.0))
+            }
+        }
+        #[inline(always)]
+        fn broadcast(self, l: usize) -> Self {
+            unsafe {
+                Self(match l {
+                    0 => _mm256_permute4x64_pd::<0x00>(self.0),
+                    1 => _mm256_permute4x64_pd::<0x55>(self.0),
+                    2 => _mm256_permute4x64_pd::<0xAA>(self.0),
+                    _ => _mm256_permute4x64_pd::<0xFF>(self.0),
+                })
             }
         }
     }
