@@ -42,6 +42,9 @@ use crate::vehicle::{RigidBody, Vehicle};
 
 /// Chunks per task.
 pub const GROUP: usize = 8;
+/// Trajectories per task when samples are stored (measured on the machine of
+/// `benches/RESULTS.md`, B = 8192, AVX-512: 16 of them 63 M steps/s, 32: 71 M, 64: 45 M).
+const STREAMS: usize = 32;
 /// Stages of the largest tableau (`ode5`).
 const MAX_STAGES: usize = 6;
 
@@ -330,9 +333,15 @@ fn parallel<L: Shuffle>(
         return;
     }
     let per = out.len() / batch;
-    // Enough tasks to balance the pool, at most GROUP chunks each.
+    // Enough tasks to balance the pool, at most GROUP chunks each, and when every step is
+    // stored at most STREAMS trajectories: each is an output stream, and more streams than
+    // the hardware prefetcher follows make every store wait for its cache line.
     let threads = rayon::current_num_threads().max(1);
-    let group = (batch / (L::W * 4 * threads)).clamp(1, GROUP);
+    let most = match job.record {
+        Record::Final => GROUP,
+        _ => (STREAMS / L::W).clamp(1, GROUP),
+    };
+    let group = (batch / (L::W * 4 * threads)).clamp(1, most);
     let n = group * L::W;
     if batch <= n {
         // One task: run it here rather than hand it to the pool and wait.
