@@ -50,6 +50,14 @@ def speeds(value, shape=(5, 4)):
     return np.full(shape, value)
 
 
+def u_inside_out():
+    """A per-trajectory input that is a view into the ``out`` buffer it would be integrated
+    into (read in place with the GIL released: must be refused, not raced)."""
+    buf = np.full((2, 6, 12), 476.0)
+    u = buf.reshape(-1)[: 2 * 5 * 4].reshape(2, 5, 4)
+    return lambda: SIM.rollout(np.zeros((2, 12)), u, out=buf)
+
+
 def batch_u_with_bad_drone():
     u = np.full((3, 5, 4), 476.0)
     u[2, 3, 1] = -1.0
@@ -173,6 +181,7 @@ CASES = [
     ("duration not a multiple of dt", lambda: SIM.steps_for(0.015), ValueError, ["duration", "0.015"]),
     ("duration negative", lambda: SIM.steps_for(-1.0), ValueError, ["duration"]),
     ("times negative", lambda: SIM.times(-1), ValueError, ["steps"]),
+    ("u is a view of out", u_inside_out(), ValueError, ["out", "in use"]),
 ]
 
 

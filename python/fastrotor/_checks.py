@@ -44,14 +44,15 @@ def boolean(name: str, value: Any) -> bool:
     return bool(value)
 
 
-def floats(name: str, value: Any) -> np.ndarray:
-    """A float64 C-contiguous copy of an array-like of real numbers."""
+def floats(name: str, value: Any, copy: bool = True) -> np.ndarray:
+    """A float64 C-contiguous copy of an array-like of real numbers; with ``copy=False`` the
+    argument itself when it already is one (for callers that only read it)."""
     if value is None or isinstance(value, (str, bytes)):
         raise TypeError(f"{name} must be an array of real numbers, got {type(value).__name__} {value!r}")
     if np.iscomplexobj(value):
         raise TypeError(f"{name} must be real-valued, got a complex array")
     try:
-        arr = np.array(value, dtype=np.float64, order="C", copy=True)
+        arr = np.array(value, dtype=np.float64, order="C", copy=True if copy else None)
     except (TypeError, ValueError) as exc:
         raise TypeError(
             f"{name} must be an array of real numbers, got {type(value).__name__}: {exc}"

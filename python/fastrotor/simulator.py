@@ -373,7 +373,7 @@ class Simulator:
         operating system's zeroing of fresh pages, which for a large stored batch costs more
         than the integration.
         """
-        x0 = _checks.floats("q0", q0)
+        x0 = _checks.floats("q0", q0, copy=False)
         single = x0.ndim == 1
         if x0.shape[-1:] != (12,) or x0.ndim not in (1, 2):
             raise _checks.shape_error("q0", "(12,) or (B, 12)", x0)
@@ -421,7 +421,7 @@ class Simulator:
                     "u must be an array of rotor speeds or a fastrotor.Sinusoid; "
                     f"arbitrary Python callables are not supported, got {type(u).__name__}"
                 )
-            speeds = _checks.floats("u", u)
+            speeds = _checks.floats("u", u, copy=False)
             shared = speeds.ndim == 2 and speeds.shape[1] == n
             if not shared and not (speeds.ndim == 3 and speeds.shape[0] == batch and speeds.shape[2] == n):
                 expected = f"(N, {n})" + ("" if single else f" or ({batch}, N, {n})")
@@ -446,7 +446,7 @@ class Simulator:
         """Time derivative of canonical ``q`` (..., 12) at rotor speeds ``u`` (..., n_rotors)
         (and rotor accelerations ``u_dot``, used with ``rotor_acceleration=True``), whatever
         the model's native coordinates."""
-        x = _checks.floats("q", q)
+        x = _checks.floats("q", q, copy=False)
         if x.ndim == 0 or x.shape[-1] != 12:
             raise _checks.shape_error("q", "(..., 12)", x)
         if not np.isfinite(x).all():
@@ -454,7 +454,7 @@ class Simulator:
             raise ValueError(f"q must be finite, got {x[tuple(bad)]} at q{bad}")
         lead = x.shape[:-1]
         n = self.vehicle.n_rotors
-        speeds = _checks.floats("u", u)
+        speeds = _checks.floats("u", u, copy=False)
         if speeds.ndim == 0 or speeds.shape[-1] != n:
             raise _checks.shape_error("u", f"(..., {n})", speeds)
         try:
@@ -463,7 +463,7 @@ class Simulator:
             raise _checks.shape_error("u", f"{lead + (n,)} (broadcastable to q's leading axes)", speeds) from None
         rates = None
         if u_dot is not None:
-            rates = _checks.floats("u_dot", u_dot)
+            rates = _checks.floats("u_dot", u_dot, copy=False)
             try:
                 rates = np.ascontiguousarray(np.broadcast_to(rates, lead + (n,)).reshape(-1, n))
             except ValueError:

@@ -25,6 +25,13 @@ pub trait RotorInput: Sync {
         None
     }
 
+    /// Whether `speed(i, step, t)` is the same at every stage time `t` of a step (samples
+    /// held over the step, with zero rate): the fast kernels then ask once per step and mix
+    /// the drive once for every stage.
+    fn held_over_step(&self) -> bool {
+        false
+    }
+
     /// Thrust, moment and rotor-speed sums through `mixer`; `with_rate` also sums `u_dot`.
     #[inline(always)]
     fn drive(&self, mixer: &Mixer, step: usize, t: f64, with_rate: bool) -> Drive {
@@ -60,10 +67,25 @@ impl<'a> HeldSpeeds<'a> {
     }
 }
 
+/// The index of the first speed that is not finite and `>= 0`. Blocks are checked without an
+/// early exit (so that the compiler vectorizes the test), then the bad block is searched.
+fn first_bad_speed(data: &[f64]) -> Option<usize> {
+    const BLOCK: usize = 1024;
+    let ok = |u: f64| (0.0..=f64::MAX).contains(&u);
+    let block = data
+        .chunks(BLOCK)
+        .position(|c| !c.iter().fold(true, |acc, &u| acc & ok(u)))?;
+    let start = block * BLOCK;
+    data[start..]
+        .iter()
+        .position(|&u| !ok(u))
+        .map(|i| start + i)
+}
+
 /// Checks finite, non-negative speeds in a row-major `(rows, n_rotors)` array; the error names
 /// the first bad element as `name[row, rotor]`.
 pub fn check_speeds(data: &[f64], n_rotors: usize, name: &str) -> Result<()> {
-    if let Some(pos) = data.iter().position(|u| !(u.is_finite() && *u >= 0.0)) {
+    if let Some(pos) = first_bad_speed(data) {
         return Err(Error::invalid(
             format!("{name}[{}, {}]", pos / n_rotors, pos % n_rotors),
             "a finite rotor speed >= 0 (rad/s)",
@@ -80,6 +102,9 @@ impl RotorInput for HeldSpeeds<'_> {
     #[inline(always)]
     fn speed(&self, i: usize, step: usize, _t: f64) -> f64 {
         self.data[step * self.n_rotors + i]
+    }
+    fn held_over_step(&self) -> bool {
+        true
     }
     #[inline(always)]
     fn speed_rate(&self, _i: usize, _step: usize, _t: f64) -> f64 {
@@ -219,6 +244,9 @@ impl<T: RotorInput + ?Sized> RotorInput for &T {
     fn as_sinusoid(&self) -> Option<&Sinusoid> {
         (**self).as_sinusoid()
     }
+    fn held_over_step(&self) -> bool {
+        (**self).held_over_step()
+    }
 }
 
 /// One input per trajectory of a batch.
@@ -273,7 +301,7 @@ impl<'a> HeldBatch<'a> {
                 format!("{} values", data.len()),
             ));
         }
-        if let Some(pos) = data.iter().position(|u| !(u.is_finite() && *u >= 0.0)) {
+        if let Some(pos) = first_bad_speed(data) {
             let per = steps * n_rotors;
             return Err(Error::invalid(
                 format!(

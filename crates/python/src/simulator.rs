@@ -288,8 +288,10 @@ impl PySimulator {
         let x0 = states(&q0, "q0")?;
         let fleet = vehicles.map(|v| v.build()).transpose()?;
         let [batch, steps, n] = [u.shape()[0], u.shape()[1], u.shape()[2]];
-        let speeds = contiguous(&u, "u")?.to_vec();
-        let inputs = HeldBatch::new(&speeds, batch, steps, n).map_err(CoreError)?;
+        // Read in place (the GIL is released while it is: the borrow keeps the array alive
+        // and, through numpy's borrow flags, `out` from overlapping it).
+        let speeds = contiguous(&u, "u")?;
+        let inputs = HeldBatch::new(speeds, batch, steps, n).map_err(CoreError)?;
         self.run(py, &x0, &inputs, steps, threads, fleet, out)
     }
 
@@ -308,10 +310,10 @@ impl PySimulator {
         let x0 = states(&q0, "q0")?;
         let fleet = vehicles.map(|v| v.build()).transpose()?;
         let [steps, n] = [u.shape()[0], u.shape()[1]];
-        let speeds = contiguous(&u, "u")?.to_vec();
+        let speeds = contiguous(&u, "u")?;
         // Bad speeds are named as in the batched form, `u[0, step, rotor]` (as before the
         // shared input stopped being copied per trajectory).
-        let input = HeldSpeeds::new(&speeds, n).map_err(|e| match e {
+        let input = HeldSpeeds::new(speeds, n).map_err(|e| match e {
             Error::InvalidParameter {
                 name,
                 expected,

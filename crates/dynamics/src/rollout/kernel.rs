@@ -29,9 +29,9 @@ use rayon::prelude::*;
 use super::kin::{Axes, TrigL};
 use super::lane_input::{SineLanes, SineParams};
 use super::lane_models::{DriveL, El, LaneModel, Ne, Params, Rel, X};
-use super::lanes::{Lane, Shuffle};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{F64x4, F64x8};
+use super::lanes::{Lane, Shuffle};
 use super::{check_sample, Kernel, Record};
 use crate::error::{Error, Result};
 use crate::input::{InputBatch, RotorInput};
@@ -141,6 +141,9 @@ trait LaneSource: Sync {
     /// Trajectory `b`'s input as per-rotor sinusoid parameters, if it is a
     /// [`Sinusoid`](crate::Sinusoid).
     fn sinusoid(&self, b: usize) -> Option<Vec<SineParams>>;
+    /// Whether trajectory `b`'s input is held over each step
+    /// ([`RotorInput::held_over_step`]).
+    fn held(&self, b: usize) -> bool;
 }
 
 struct Source<'a, B>(&'a B, usize);
@@ -192,6 +195,10 @@ impl<B: InputBatch> LaneSource for Source<'_, B> {
                 }
             }
         }
+    }
+
+    fn held(&self, b: usize) -> bool {
+        self.0.get(b).held_over_step()
     }
 
     fn sinusoid(&self, b: usize) -> Option<Vec<SineParams>> {
@@ -541,6 +548,9 @@ struct Inputs<'a, L: Shuffle> {
     with_rate: bool,
     /// The input is shared by the batch.
     shared: bool,
+    /// Every lane's input is held over each step: asked for stage 0 only, one drive for all
+    /// stages.
+    held: bool,
     /// A sinusoid input, in lanes (one for a shared input, else one per chunk); any other
     /// input is asked rotor by rotor.
     sines: Vec<Option<SineLanes<L>>>,
@@ -573,6 +583,7 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
                 })
                 .collect()
         };
+        let held = lanes.iter().all(|chunk| (0..w).all(|l| src.held(chunk[l])));
         let entries = stages * n;
         let rate_entries = if with_rate { entries } else { 0 };
         Self {
@@ -582,6 +593,7 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
             n,
             with_rate,
             shared,
+            held,
             sines,
             raw: vec![[0.0; 8]; entries],
             raw_rates: vec![[0.0; 8]; rate_entries],
@@ -597,11 +609,13 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
         if let Some(sine) = &self.sines[if self.shared { 0 } else { c }] {
             return sine.eval(n, times, with_rate, &mut self.speeds, &mut self.rates);
         }
+        let times = if self.held { &times[..1] } else { times };
         let (raw, raw_rates) = (&mut self.raw, &mut self.raw_rates);
         self.src
             .fill(&self.lanes[c], self.w, k, times, with_rate, raw, raw_rates);
+        let asked = times.len() * n;
         for (to, from) in [(&mut self.speeds, raw), (&mut self.rates, raw_rates)] {
-            for j in 0..from.len() {
+            for j in 0..from.len().min(asked) {
                 to[j] = if self.shared {
                     L::splat(from[j][0])
                 } else {
@@ -615,6 +629,18 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
     #[inline(always)]
     fn mix(&self, p: &Params<L>, drives: &mut [DriveL<L>]) {
         let n = self.n;
+        if self.held {
+            let d = DriveL::mix(
+                p,
+                &self.speeds[..n],
+                &self.rates[..n.min(self.rates.len())],
+                self.with_rate,
+            );
+            for i in 0..drives.len() {
+                drives[i] = d;
+            }
+            return;
+        }
         for i in 0..drives.len() {
             let rate = if self.with_rate {
                 &self.rates[i * n..(i + 1) * n]

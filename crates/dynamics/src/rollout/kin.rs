@@ -76,7 +76,6 @@ impl<L: Lane> TrigL<L> {
             s: [s0, s1, s2],
         }
     }
-
 }
 
 impl<L: Shuffle> TrigL<L> {
