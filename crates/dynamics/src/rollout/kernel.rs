@@ -27,7 +27,7 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 
 use super::kin::{Axes, TrigL};
-use super::lane_input::{SineLanes, SineParams};
+use super::lane_input::{Nodes, SineLanes, SineParams};
 use super::lane_models::{DriveL, El, LaneModel, Ne, Params, Rel, X};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{F64x4, F64x8};
@@ -439,25 +439,34 @@ fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
         x[c] = M::native_from_q(&ax, &q);
     }
     let shared = src.shared();
-    let mut inputs = Inputs::new(src, &lanes[..chunks], w, n, tab.stages, with_rate);
+    let mut inputs = Inputs::new(src, &lanes[..chunks], w, n, &tab.c[..tab.stages], with_rate);
     // With a shared input and a shared vehicle, every chunk has the same drive: mixed once.
     let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
-    let mut drives = [DriveL::zero(); MAX_STAGES];
-    let drives = &mut drives[..tab.stages];
+    let stages = tab.stages;
+    // Two buffers of speeds and drives: a shared input is evaluated (and mixed) a step ahead,
+    // which takes it off the integration's critical path.
+    let mut drives = [[DriveL::zero(); MAX_STAGES]; 2];
     let mut times = [0.0; MAX_STAGES];
+    let mut next = [0.0; MAX_STAGES];
+    if shared && job.steps > 0 {
+        stage_times(tab, 0, h, &mut next);
+        inputs.step(0, 0, &next[..stages], 0);
+        if same_drive {
+            inputs.mix(&params[0], 0, &mut drives[0][..stages]);
+        }
+    }
     let mut slot = 0;
     for k in 0..=job.steps {
         let keep = job.record.keeps(k, job.steps);
         let last = k == job.steps;
-        let t = k as f64 * h;
-        for (s, ts) in times[..tab.stages].iter_mut().enumerate() {
-            *ts = t + tab.c[s] * h;
-        }
-        let times = &times[..tab.stages];
-        if shared && !last {
-            inputs.step(0, k, times);
+        let cur = k % 2;
+        stage_times(tab, k, h, &mut times);
+        let times = &times[..stages];
+        if shared && k + 1 < job.steps {
+            stage_times(tab, k + 1, h, &mut next);
+            inputs.step(0, k + 1, &next[..stages], 1 - cur);
             if same_drive {
-                inputs.mix(&params[0], drives);
+                inputs.mix(&params[0], 1 - cur, &mut drives[1 - cur][..stages]);
             }
         }
         let mut any_alive = false;
@@ -523,12 +532,13 @@ fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
                 continue;
             }
             if !shared {
-                inputs.step(c, k, times);
+                inputs.step(c, k, times, cur);
             }
             if !same_drive {
-                inputs.mix(&params[c], drives);
+                inputs.mix(&params[c], cur, &mut drives[cur][..stages]);
             }
-            x[c] = step::<M, L, SOLO>(job, tab, &params[c], &ax, &xc, &trig, drives);
+            let d = &drives[cur][..stages];
+            x[c] = step::<M, L, SOLO>(job, tab, &params[c], &ax, &xc, &trig, d);
         }
         if keep {
             slot += 1;
@@ -551,15 +561,17 @@ struct Inputs<'a, L: Shuffle> {
     /// Every lane's input is held over each step: asked for stage 0 only, one drive for all
     /// stages.
     held: bool,
+    /// The tableau's distinct nodes (stages at one node share their drive).
+    nodes: Nodes,
     /// A sinusoid input, in lanes (one for a shared input, else one per chunk); any other
     /// input is asked rotor by rotor.
     sines: Vec<Option<SineLanes<L>>>,
     /// What the source writes (plain doubles, lane `l` of entry `j` in `raw[j][l]`).
     raw: Vec<[f64; 8]>,
     raw_rates: Vec<[f64; 8]>,
-    /// `speeds[s * n + i]`: rotor `i` at stage `s` of the current step.
-    speeds: Vec<L>,
-    rates: Vec<L>,
+    /// Two buffers of `speeds[s * n + i]`, rotor `i` at stage `s` of a step.
+    speeds: [Vec<L>; 2],
+    rates: [Vec<L>; 2],
 }
 
 impl<'a, L: Shuffle> Inputs<'a, L> {
@@ -568,18 +580,19 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
         lanes: &'a [[usize; 8]],
         w: usize,
         n: usize,
-        stages: usize,
+        c: &[f64],
         with_rate: bool,
     ) -> Self {
+        let stages = c.len();
         let shared = src.shared();
         let sines = if shared {
-            vec![src.sinusoid(lanes[0][0]).map(|p| SineLanes::shared(&p))]
+            vec![src.sinusoid(lanes[0][0]).map(|p| SineLanes::shared(&p, c))]
         } else {
             lanes
                 .iter()
                 .map(|chunk| {
                     let per: Option<Vec<_>> = (0..w).map(|l| src.sinusoid(chunk[l])).collect();
-                    per.map(|p| SineLanes::per_lane(&p))
+                    per.map(|p| SineLanes::per_lane(&p, c))
                 })
                 .collect()
         };
@@ -594,27 +607,33 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
             with_rate,
             shared,
             held,
+            nodes: Nodes::new(c),
             sines,
             raw: vec![[0.0; 8]; entries],
             raw_rates: vec![[0.0; 8]; rate_entries],
-            speeds: vec![L::splat(0.0); entries],
-            rates: vec![L::splat(0.0); rate_entries],
+            speeds: [vec![L::splat(0.0); entries], vec![L::splat(0.0); entries]],
+            rates: [
+                vec![L::splat(0.0); rate_entries],
+                vec![L::splat(0.0); rate_entries],
+            ],
         }
     }
 
-    /// The speeds of chunk `c` (any chunk, if shared) at step `k`, stage times `times`.
+    /// The speeds of chunk `c` (any chunk, if shared) at step `k`, stage times `times`, into
+    /// buffer `b`.
     #[inline(always)]
-    fn step(&mut self, c: usize, k: usize, times: &[f64]) {
+    fn step(&mut self, c: usize, k: usize, times: &[f64], b: usize) {
         let (n, with_rate) = (self.n, self.with_rate);
-        if let Some(sine) = &self.sines[if self.shared { 0 } else { c }] {
-            return sine.eval(n, times, with_rate, &mut self.speeds, &mut self.rates);
+        let (speeds, rates) = (&mut self.speeds[b], &mut self.rates[b]);
+        if let Some(sine) = &mut self.sines[if self.shared { 0 } else { c }] {
+            return sine.eval(n, times, with_rate, speeds, rates);
         }
         let times = if self.held { &times[..1] } else { times };
         let (raw, raw_rates) = (&mut self.raw, &mut self.raw_rates);
         self.src
             .fill(&self.lanes[c], self.w, k, times, with_rate, raw, raw_rates);
         let asked = times.len() * n;
-        for (to, from) in [(&mut self.speeds, raw), (&mut self.rates, raw_rates)] {
+        for (to, from) in [(speeds, raw), (rates, raw_rates)] {
             for j in 0..from.len().min(asked) {
                 to[j] = if self.shared {
                     L::splat(from[j][0])
@@ -625,15 +644,16 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
         }
     }
 
-    /// The drive of each stage through `p`'s mixer.
+    /// The drive of each stage through `p`'s mixer, from buffer `b`.
     #[inline(always)]
-    fn mix(&self, p: &Params<L>, drives: &mut [DriveL<L>]) {
+    fn mix(&self, p: &Params<L>, b: usize, drives: &mut [DriveL<L>]) {
         let n = self.n;
+        let (speeds, rates) = (&self.speeds[b], &self.rates[b]);
         if self.held {
             let d = DriveL::mix(
                 p,
-                &self.speeds[..n],
-                &self.rates[..n.min(self.rates.len())],
+                &speeds[..n],
+                &rates[..n.min(rates.len())],
                 self.with_rate,
             );
             for i in 0..drives.len() {
@@ -642,13 +662,26 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
             return;
         }
         for i in 0..drives.len() {
+            if let Some(f) = self.nodes.repeats(i) {
+                drives[i] = drives[f];
+                continue;
+            }
             let rate = if self.with_rate {
-                &self.rates[i * n..(i + 1) * n]
+                &rates[i * n..(i + 1) * n]
             } else {
                 &[]
             };
-            drives[i] = DriveL::mix(p, &self.speeds[i * n..(i + 1) * n], rate, self.with_rate);
+            drives[i] = DriveL::mix(p, &speeds[i * n..(i + 1) * n], rate, self.with_rate);
         }
+    }
+}
+
+/// The stage times `t_k + c_s h` of step `k`.
+#[inline(always)]
+fn stage_times(tab: &DynTableau, k: usize, h: f64, out: &mut [f64; MAX_STAGES]) {
+    let t = k as f64 * h;
+    for s in 0..tab.stages {
+        out[s] = t + tab.c[s] * h;
     }
 }
 

@@ -235,6 +235,21 @@ impl<'a, L: Lane> Kin<'a, L> {
         rotate(ax.c, t.c[0], -t.s[0], v)
     }
 
+    /// `R(eta)^T e3`, world `z` in the body frame: when `a = z` (`zyx`, `zxy`, `zyz`, `zxz`)
+    /// it is `R_c^T R_b^T e_a = R_c^T g`, one rotation of a vector already at hand (`W`'s third
+    /// column), else the general product.
+    #[inline(always)]
+    pub fn r_t_e3(&self) -> V3<L> {
+        let ax = self.ax;
+        if ax.a != 2 {
+            return self.r_t_mul(unit(2));
+        }
+        let mut g = [L::splat(0.0); 3];
+        g[ax.a] = self.t.c[1];
+        g[ax.d] = self.sgs2;
+        self.rc_t(g)
+    }
+
     /// `R_c(eta1) v`.
     #[inline(always)]
     fn rc(&self, v: V3<L>) -> V3<L> {

@@ -3,10 +3,17 @@
 //! `u_i(t) = offset_i + amplitude_i sin(omega_i t + phase_i)` and
 //! `u_dot_i(t) = (amplitude_i omega_i) cos(omega_i t + phase_i)`, with the operations of
 //! `input.rs` in the same order (so the same roundings) and the vectorized [`sin_cos`] (< 2 ulp)
-//! for the C library's sine. A sinusoid shared by the batch has its rotors packed into the
-//! lanes (rotor `i` in lane `i % W` of group `i / W`: one `sin_cos` per group and stage time,
-//! then broadcast); per-trajectory sinusoids have one trajectory per lane. Both give the same
-//! bits, as [`sin_cos`] is exact per lane.
+//! for the C library's sine. Stages with the same node `c_s` of the tableau (`ode4`'s two
+//! midpoints) are evaluated once.
+//!
+//! - Per-trajectory sinusoids: one trajectory per lane, one `sin_cos` per rotor and node.
+//! - A sinusoid shared by the batch: the distinct arguments of a step, one per pair of a distinct
+//!   `(omega, phase)` and a distinct node, are packed into the lanes (the paper's inputs, four
+//!   rotors at one frequency, under `ode4`'s three nodes: one `sin_cos` per step), then each
+//!   rotor's speed is formed from its lane, broadcast.
+//!
+//! Both give the same bits for the same trajectory, as every lane of [`sin_cos`] is exact on its
+//! own.
 
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
@@ -16,80 +23,201 @@ use super::lanes::{sin_cos, Shuffle};
 /// One rotor's sinusoid: offset, amplitude, omega, phase, `amplitude * omega`.
 pub type SineParams = [f64; 5];
 
-/// Sinusoid parameters in lanes.
+/// Stages of the largest tableau.
+const MAX_STAGES: usize = 6;
+
+/// The distinct nodes `c_s` of a tableau: stages at the same node (`ode4`'s two midpoints)
+/// have the same input, evaluated once.
+#[derive(Clone, Copy, Debug)]
+pub struct Nodes {
+    /// Stage `s` is at node `node[s]` (distinct nodes numbered in order).
+    pub node: [usize; MAX_STAGES],
+    /// The first stage at node `d`.
+    pub first: [usize; MAX_STAGES],
+    /// Number of distinct nodes.
+    pub count: usize,
+}
+
+impl Nodes {
+    /// Of the nodes `c`.
+    pub fn new(c: &[f64]) -> Self {
+        let (mut node, mut first, mut count) = ([0; MAX_STAGES], [0; MAX_STAGES], 0);
+        for s in 0..c.len() {
+            match (0..s).find(|&r| c[r].to_bits() == c[s].to_bits()) {
+                Some(r) => node[s] = node[r],
+                None => {
+                    node[s] = count;
+                    first[count] = s;
+                    count += 1;
+                }
+            }
+        }
+        Self { node, first, count }
+    }
+
+    /// Whether stage `s` repeats an earlier stage's node.
+    #[inline(always)]
+    pub fn repeats(&self, s: usize) -> Option<usize> {
+        let f = self.first[self.node[s]];
+        (f != s).then_some(f)
+    }
+}
+
+/// Sinusoid parameters in lanes, for one tableau.
 #[derive(Clone, Debug)]
 pub struct SineLanes<L: Shuffle> {
-    /// Per group: the five [`SineParams`] in lanes.
-    groups: Vec<[L; 5]>,
-    /// Rotors packed into lanes (a shared input), or one trajectory per lane.
-    packed: bool,
+    nodes: Nodes,
+    layout: Layout<L>,
+}
+
+#[derive(Clone, Debug)]
+enum Layout<L: Shuffle> {
+    /// Shared by the batch: group `g` of the packed arguments has `omega * t + phase` in its
+    /// lanes, lane `l` at the stage time of stage `stage[g][l]`; rotor `i` at node `d` reads
+    /// lane `at[i][d]` (group, lane).
+    Shared {
+        /// Per rotor: offset, amplitude, `amplitude * omega`.
+        rotors: Vec<[f64; 3]>,
+        omega: Vec<L>,
+        phase: Vec<L>,
+        stage: Vec<[usize; 8]>,
+        at: Vec<[(usize, usize); MAX_STAGES]>,
+        /// The packed sines and cosines of a step, lane by lane.
+        sines: Vec<[f64; 8]>,
+        cosines: Vec<[f64; 8]>,
+    },
+    /// One sinusoid per lane: per rotor, the five [`SineParams`] in lanes.
+    PerLane(Vec<[L; 5]>),
 }
 
 impl<L: Shuffle> SineLanes<L> {
-    /// A sinusoid shared by every lane: `rotors[i]` for rotor `i`.
-    pub fn shared(rotors: &[SineParams]) -> Self {
-        let n = rotors.len();
-        let groups = (0..n.div_ceil(L::W))
-            .map(|g| {
-                // Lanes past the last rotor repeat it (they are never read).
-                std::array::from_fn(|k| L::from_fn(|l| rotors[(g * L::W + l).min(n - 1)][k]))
-            })
-            .collect();
+    /// For the tableau nodes `c` (the stage times are `t + c_s h`).
+    fn new(c: &[f64], layout: Layout<L>) -> Self {
         Self {
-            groups,
-            packed: true,
+            nodes: Nodes::new(c),
+            layout,
         }
     }
 
-    /// One sinusoid per lane: `lanes[l][i]` for rotor `i` of lane `l`.
-    pub fn per_lane(lanes: &[Vec<SineParams>]) -> Self {
+    /// A sinusoid shared by every lane, `rotors[i]` for rotor `i`, under the nodes `c`.
+    pub fn shared(rotors: &[SineParams], c: &[f64]) -> Self {
+        let mut this = Self::new(c, Layout::PerLane(Vec::new()));
+        let (nodes, first) = (this.nodes.count, this.nodes.first);
+        let bits = |r: &SineParams| (r[2].to_bits(), r[3].to_bits());
+        let mut pairs: Vec<&SineParams> = Vec::new();
+        let mut pair_of = Vec::new();
+        for r in rotors {
+            let k = match pairs.iter().position(|p| bits(p) == bits(r)) {
+                Some(k) => k,
+                None => {
+                    pairs.push(r);
+                    pairs.len() - 1
+                }
+            };
+            pair_of.push(k);
+        }
+        // Argument j: pair j / nodes at node j % nodes; lanes past the last repeat it.
+        let total = pairs.len() * nodes;
+        let groups = total.div_ceil(L::W);
+        let arg = |g: usize, l: usize| (g * L::W + l).min(total - 1);
+        let lanes = |f: &dyn Fn(usize) -> f64| -> Vec<L> {
+            (0..groups).map(|g| L::from_fn(|l| f(arg(g, l)))).collect()
+        };
+        this.layout = Layout::Shared {
+            rotors: rotors.iter().map(|r| [r[0], r[1], r[4]]).collect(),
+            omega: lanes(&|j| pairs[j / nodes][2]),
+            phase: lanes(&|j| pairs[j / nodes][3]),
+            stage: (0..groups)
+                .map(|g| std::array::from_fn(|l| first[arg(g, l.min(L::W - 1)) % nodes]))
+                .collect(),
+            at: pair_of
+                .iter()
+                .map(|&k| {
+                    std::array::from_fn(|d| {
+                        let j = k * nodes + d.min(nodes - 1);
+                        (j / L::W, j % L::W)
+                    })
+                })
+                .collect(),
+            sines: vec![[0.0; 8]; groups],
+            cosines: vec![[0.0; 8]; groups],
+        };
+        this
+    }
+
+    /// One sinusoid per lane, `lanes[l][i]` for rotor `i` of lane `l`, under the nodes `c`.
+    pub fn per_lane(lanes: &[Vec<SineParams>], c: &[f64]) -> Self {
         let n = lanes[0].len();
-        let groups = (0..n)
+        let rotors = (0..n)
             .map(|i| std::array::from_fn(|k| L::from_fn(|l| lanes[l.min(lanes.len() - 1)][i][k])))
             .collect();
-        Self {
-            groups,
-            packed: false,
-        }
+        Self::new(c, Layout::PerLane(rotors))
     }
 
     /// `speeds[s * n + i]` (and `rates`, if `with_rate`) of rotor `i` at stage time
     /// `times[s]`.
     #[inline(always)]
     pub fn eval(
-        &self,
+        &mut self,
         n: usize,
         times: &[f64],
         with_rate: bool,
         speeds: &mut [L],
         rates: &mut [L],
     ) {
-        for (s, &t) in times.iter().enumerate() {
-            let row = s * n;
-            if s > 0 && t == times[s - 1] {
-                // Equal stage times (ode4's two midpoints): the same speeds.
-                speeds.copy_within(row - n..row, row);
-                if with_rate {
-                    rates.copy_within(row - n..row, row);
-                }
-                continue;
-            }
-            let t = L::splat(t);
-            for (g, p) in self.groups.iter().enumerate() {
-                let (sin, cos) = sin_cos(p[2] * t + p[3]);
-                let u = p[0] + p[1] * sin;
-                let u_dot = p[4] * cos;
-                if self.packed {
-                    for l in 0..L::W.min(n - g * L::W) {
-                        speeds[row + g * L::W + l] = u.broadcast(l);
+        let (nodes, first) = (self.nodes.count, self.nodes.first);
+        match &mut self.layout {
+            Layout::PerLane(rotors) => {
+                for d in 0..nodes {
+                    let s = first[d];
+                    let t = L::splat(times[s]);
+                    for (i, p) in rotors.iter().enumerate() {
+                        let (sin, cos) = sin_cos(p[2] * t + p[3]);
+                        speeds[s * n + i] = p[0] + p[1] * sin;
                         if with_rate {
-                            rates[row + g * L::W + l] = u_dot.broadcast(l);
+                            rates[s * n + i] = p[4] * cos;
                         }
                     }
-                } else {
-                    speeds[row + g] = u;
+                }
+            }
+            Layout::Shared {
+                rotors,
+                omega,
+                phase,
+                stage,
+                at,
+                sines,
+                cosines,
+            } => {
+                for g in 0..sines.len() {
+                    let mut t = [0.0; 8];
+                    for l in 0..L::W {
+                        t[l] = times[stage[g][l]];
+                    }
+                    let (sin, cos) = sin_cos(omega[g] * L::load(&t) + phase[g]);
+                    sin.store(&mut sines[g]);
+                    cos.store(&mut cosines[g]);
+                }
+                // Every lane alike: the same operations in scalar, then splat.
+                for d in 0..nodes {
+                    let s = first[d];
+                    for (i, p) in rotors.iter().enumerate() {
+                        let (g, l) = at[i][d];
+                        speeds[s * n + i] = L::splat(p[0] + p[1] * sines[g][l]);
+                        if with_rate {
+                            rates[s * n + i] = L::splat(p[2] * cosines[g][l]);
+                        }
+                    }
+                }
+            }
+        }
+        // Stages at a node already evaluated copy its speeds.
+        for s in 0..times.len() {
+            if let Some(f) = self.nodes.repeats(s) {
+                for i in 0..n {
+                    speeds[s * n + i] = speeds[f * n + i];
                     if with_rate {
-                        rates[row + g] = u_dot;
+                        rates[s * n + i] = rates[f * n + i];
                     }
                 }
             }

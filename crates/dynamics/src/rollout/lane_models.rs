@@ -197,7 +197,7 @@ impl LaneModel for Ne {
         let k = Kin::new(ax, t);
         let p_dot = k.r_mul(v);
         let eta_dot = k.w_inv_mul(&omega);
-        let r_t_e3 = k.r_t_mul(unit(2));
+        let r_t_e3 = k.r_t_e3();
         let mut v_dot = axpy(&r_t_e3, -p.gravity, &cross(&v, &omega));
         v_dot[2] = d.thrust.mul_add(p.inv_mass, v_dot[2]);
         let m = body_torque(p, o, &omega, d);
