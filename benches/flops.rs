@@ -130,8 +130,8 @@ fn main() {
         "Floating-point work per lane (one trajectory) of the fast kernels, paper vehicle, ode4:"
     );
     println!(
-        "{:<6} {:>10} {:>10} {:>10} {:>10}",
-        "model", "sin_cos x3", "mixer", "rhs", "RK4 step"
+        "{:<6} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "model", "sin_cos x3", "rhs", "RK4 step", "mixer", "to q"
     );
     for seq_axes in [EulerSequence::Zyx] {
         let ax = Axes::new(seq_axes);
@@ -153,17 +153,21 @@ fn main() {
                 ModelKind::RevisedEulerLagrange => Rel::q_from_native(&ax, &x, &t),
             };
             let record = take();
-            // One step: 4 stages of (sin_cos, mixer, rhs); 3 + 4 stage combinations of 12 fused
-            // multiply-adds; the recorded sample's conversion to q; the singularity check (one
-            // |m| and two comparisons) and the finiteness check (12 |x| < inf) are "other".
-            let step = 4 * (flops(&trig) + flops(&mix) + flops(&rhs)) + 7 * 12 * 2 + flops(&record);
+            // One step of one trajectory: 4 stages of (sin_cos, rhs) and 3 + 4 stage combinations
+            // of 12 fused multiply-adds. Not per trajectory: the mixer (with a shared input and
+            // vehicle it runs once per distinct node and step for a whole task of trajectories;
+            // per trajectory, 3 times a step under ode4) and the conversion of a stored sample
+            // to q (none with record='final'), listed apart; the singularity and finiteness
+            // checks are not counted.
+            let step = 4 * (flops(&trig) + flops(&rhs)) + 7 * 12 * 2;
             println!(
-                "{:<6} {:>10} {:>10} {:>10} {:>10}   (rhs: {} add, {} mul, {} fma, {} div, {} sqrt; {} other)",
+                "{:<6} {:>10} {:>10} {:>10} {:>10} {:>10}   (rhs: {} add, {} mul, {} fma, {} div, {} sqrt; {} other)",
                 kind.name(),
                 flops(&trig),
-                flops(&mix),
                 flops(&rhs),
                 step,
+                flops(&mix),
+                flops(&record),
                 rhs[0],
                 rhs[1],
                 rhs[2],

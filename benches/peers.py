@@ -33,10 +33,13 @@ import sys
 import time
 from typing import Any, Callable
 
-import numpy as np
+# NumPy's OpenBLAS threads spin after any BLAS call and take cores from every peer: one thread.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import fastrotor as fr
-from fastrotor.simulator import VehicleBatch
+import numpy as np  # noqa: E402
+
+import fastrotor as fr  # noqa: E402
+from fastrotor.simulator import VehicleBatch  # noqa: E402
 
 DT = 0.01
 VEH = fr.Vehicle.preset("paper")
@@ -513,6 +516,16 @@ def main() -> None:
                 best_of(lambda: sim.rollout(q0, SIN, steps=N, threads=T, vehicles=vb), R))
             add("fastrotor per-vehicle, record final", "ne", batch, N, T,
                 best_of(lambda: final.rollout(q0, SIN, steps=N, threads=T, vehicles=vb), R))
+            # Held speeds (the paper's inputs sampled per step): one array for the batch, and
+            # one row of inputs per trajectory (B x N x 4 doubles, read in place).
+            t = np.arange(N) * DT
+            held = np.stack([o + a * np.sin(w * t + p) for o, a, w, p in zip(OFF, AMP, OM, PH)], axis=1)
+            each = np.broadcast_to(held, (batch,) + held.shape).copy()
+            add("fastrotor held input, record final", "ne", batch, N, T,
+                best_of(lambda: final.rollout(q0, held, threads=T), R))
+            add("fastrotor per-trajectory held input, record final", "ne", batch, N, T,
+                best_of(lambda: final.rollout(q0, each, threads=T), R))
+            del each
         if numba_run is not None:
             add("numba prange", "ne", batch, N, T, best_of(lambda: numba_run(x0, N, T), R))
             if batch in (64, 8192):
@@ -582,6 +595,10 @@ def main() -> None:
     pvf = rate("fastrotor per-vehicle, record final", "ne", 8192 if big == 8192 else 64, T)
     if pvf and f2:
         ratios["per-trajectory vehicles / shared vehicle (record='final')"] = pvf / f2
+    hs = rate("fastrotor held input, record final", "ne", 8192 if big == 8192 else 64, T)
+    he = rate("fastrotor per-trajectory held input, record final", "ne", 8192 if big == 8192 else 64, T)
+    if hs and he:
+        ratios["per-trajectory held inputs / one held input for the batch (record='final')"] = he / hs
     fs = rate("fastrotor single", "ne", 1, 1)
     if rate("numba single", "ne", 1, 1):
         ratios["single 6000 steps: fastrotor / numba"] = fs / rate("numba single", "ne", 1, 1)
@@ -601,7 +618,7 @@ def main() -> None:
               f"{memory['steps_per_s']:,.0f} steps/s")
     # Floating-point work per RK4 step (counted by `cargo bench --bench flops`) and the share
     # of the machine's peak it reaches (see benches/RESULTS.md for how the peak is estimated).
-    flops = {"ne": 1321, "el": 1520, "rel": 1556}
+    flops = {"ne": 972, "el": 1248, "rel": 1284}
     ghz = args.ghz or nominal_ghz()
     peak = (info["cores"] or 1) * ghz * 32
     achieved = {}

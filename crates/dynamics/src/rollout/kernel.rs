@@ -340,7 +340,8 @@ fn parallel<L: Shuffle>(
         return;
     }
     let per = out.len() / batch;
-    // Enough tasks to balance the pool, at most GROUP chunks each, and when every step is
+    // Two tasks per thread or more (a task evaluates a shared input once per step for all its
+    // chunks, so fewer, larger tasks cost less), at most GROUP chunks each, and when every step is
     // stored at most STREAMS trajectories: each is an output stream, and more streams than
     // the hardware prefetcher follows make every store wait for its cache line.
     let threads = rayon::current_num_threads().max(1);
@@ -348,7 +349,7 @@ fn parallel<L: Shuffle>(
         Record::Final => GROUP,
         _ => (STREAMS / L::W).clamp(1, GROUP),
     };
-    let group = (batch / (L::W * 4 * threads)).clamp(1, most);
+    let group = (batch / (L::W * 2 * threads)).clamp(1, most);
     let n = group * L::W;
     if batch <= n {
         // One task: run it here rather than hand it to the pool and wait.
