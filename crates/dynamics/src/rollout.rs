@@ -613,15 +613,29 @@ impl Simulator {
                     .map(|v| Simulator::new(v.clone(), self.config)?.with_kernel(Kernel::Reference))
                     .collect::<Result<Vec<_>>>()?,
             };
-            Ok(out
-                .par_chunks_mut(per.max(1))
-                .zip(q0.par_iter())
-                .enumerate()
-                .map(|(b, (chunk, x0))| {
-                    let sim = sims.get(b).unwrap_or(self);
-                    sim.rollout_into(x0, &inputs.get(b), steps, b, chunk)
-                })
-                .collect())
+            let one = |(b, (chunk, x0)): (usize, (&mut [f64], &State))| {
+                let sim = sims.get(b).unwrap_or(self);
+                sim.rollout_into(x0, &inputs.get(b), steps, b, chunk)
+            };
+            Ok(if sequential() {
+                out.chunks_mut(per.max(1))
+                    .zip(q0)
+                    .enumerate()
+                    .map(one)
+                    .collect()
+            } else {
+                out.par_chunks_mut(per.max(1))
+                    .zip(q0.par_iter())
+                    .enumerate()
+                    .map(one)
+                    .collect()
+            })
+        };
+        // A single trajectory has nothing to share out: it runs here, whatever `threads` says
+        // (handing it to a pool and waiting costs about 0.1 ms).
+        let threads = match threads {
+            Some(n) if batch <= 1 && (1..=MAX_THREADS).contains(&n) => None,
+            t => t,
         };
         in_pool(threads, work)?
     }
@@ -630,8 +644,11 @@ impl Simulator {
 /// The most threads a rollout may ask for.
 pub const MAX_THREADS: usize = 1024;
 
-/// Runs `work` on rayon's global pool (`None`) or on a pool of `n` threads.
-fn in_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> Result<T> {
+/// Runs `work` on rayon's global pool (`None`, or `n` its size) or on a pool of `n` threads.
+pub(crate) fn in_pool<T: Send>(
+    threads: Option<usize>,
+    work: impl FnOnce() -> T + Send,
+) -> Result<T> {
     match threads {
         None => Ok(work()),
         Some(n) if !(1..=MAX_THREADS).contains(&n) => Err(Error::invalid(
@@ -639,12 +656,56 @@ fn in_pool<T: Send>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> 
             format!("an integer in 1..={MAX_THREADS} or None"),
             n,
         )),
-        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| Error::invalid("threads", "a thread count the OS can start", e))?
-            .install(work)),
+        Some(n) if n == rayon::current_num_threads() => Ok(work()),
+        // One thread: this one, with no pool to hand the work to and wait for.
+        Some(1) => {
+            SEQUENTIAL.set(true);
+            let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(work));
+            SEQUENTIAL.set(false);
+            Ok(out.unwrap_or_else(|p| std::panic::resume_unwind(p)))
+        }
+        Some(n) => Ok(pool(n)?.install(work)),
     }
+}
+
+thread_local! {
+    /// Set while a rollout asked for one thread runs on the calling thread.
+    static SEQUENTIAL: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether the current rollout runs on this thread alone (`threads = Some(1)`).
+pub(crate) fn sequential() -> bool {
+    SEQUENTIAL.get()
+}
+
+/// Pools kept for the next rollouts that ask for the same thread count: starting a pool's
+/// threads takes about as long as a short rollout. The [`POOLS_KEPT`] most recently used.
+static POOLS: std::sync::Mutex<Vec<(usize, std::sync::Arc<rayon::ThreadPool>)>> =
+    std::sync::Mutex::new(Vec::new());
+const POOLS_KEPT: usize = 4;
+
+/// A pool of `n` threads.
+fn pool(n: usize) -> Result<std::sync::Arc<rayon::ThreadPool>> {
+    // A panic elsewhere cannot leave the list inconsistent: use it as it is.
+    let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(i) = pools.iter().position(|(k, _)| *k == n) {
+        let hit = pools.remove(i);
+        let p = hit.1.clone();
+        pools.push(hit);
+        return Ok(p);
+    }
+    let p = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .thread_name(move |i| format!("fastrotor-{n}-{i}"))
+            .build()
+            .map_err(|e| Error::invalid("threads", "a thread count the OS can start", e))?,
+    );
+    if pools.len() == POOLS_KEPT {
+        pools.remove(0);
+    }
+    pools.push((n, p.clone()));
+    Ok(p)
 }
 
 /// The settings of one trajectory's step loop.

@@ -651,21 +651,15 @@ impl ClosedLoop {
         for g in gains {
             g.validate()?;
         }
+        let one = |g: &Gains| self.run(q0, reference, g, steps, record_every);
         let work = || -> Result<Vec<Outcome>> {
-            gains
-                .par_iter()
-                .map(|g| self.run(q0, reference, g, steps, record_every))
-                .collect()
+            if crate::rollout::sequential() {
+                gains.iter().map(one).collect()
+            } else {
+                gains.par_iter().map(one).collect()
+            }
         };
-        match threads {
-            None => work(),
-            Some(0) => Err(Error::invalid("threads", "an integer >= 1 or None", 0)),
-            Some(n) => rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| Error::invalid("threads", "a thread count the OS can start", e))?
-                .install(work),
-        }
+        crate::rollout::in_pool(threads, work)?
     }
 
     /// The stability margin of the attitude loop: the largest `scale` of `scaling` applied to

@@ -344,7 +344,11 @@ fn parallel<L: Shuffle>(
     // chunks, so fewer, larger tasks cost less), at most GROUP chunks each, and when every step is
     // stored at most STREAMS trajectories: each is an output stream, and more streams than
     // the hardware prefetcher follows make every store wait for its cache line.
-    let threads = rayon::current_num_threads().max(1);
+    let threads = if super::sequential() {
+        1
+    } else {
+        rayon::current_num_threads().max(1)
+    };
     let most = match job.record {
         Record::Final => GROUP,
         _ => (STREAMS / L::W).clamp(1, GROUP),
@@ -354,6 +358,16 @@ fn parallel<L: Shuffle>(
     if batch <= n {
         // One task: run it here rather than hand it to the pool and wait.
         return task(job, src, 0, out, outcomes);
+    }
+    if threads == 1 {
+        for (t, (o, r)) in out
+            .chunks_mut(n * per)
+            .zip(outcomes.chunks_mut(n))
+            .enumerate()
+        {
+            task(job, src, t * n, o, r);
+        }
+        return;
     }
     out.par_chunks_mut(n * per)
         .zip(outcomes.par_chunks_mut(n))
