@@ -457,31 +457,20 @@ fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
     let mut inputs = Inputs::new(src, &lanes[..chunks], w, n, &tab.c[..tab.stages], with_rate);
     // With a shared input and a shared vehicle, every chunk has the same drive: mixed once.
     let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
-    let stages = tab.stages;
-    // Two buffers of speeds and drives: a shared input is evaluated (and mixed) a step ahead,
-    // which takes it off the integration's critical path.
-    let mut drives = [[DriveL::zero(); MAX_STAGES]; 2];
+    // (Evaluating a shared input a step ahead, off the chain of the step, measured no faster.)
+    let mut drives = [DriveL::zero(); MAX_STAGES];
+    let drives = &mut drives[..tab.stages];
     let mut times = [0.0; MAX_STAGES];
-    let mut next = [0.0; MAX_STAGES];
-    if shared && job.steps > 0 {
-        stage_times(tab, 0, h, &mut next);
-        inputs.step(0, 0, &next[..stages], 0);
-        if same_drive {
-            inputs.mix(&params[0], 0, &mut drives[0][..stages]);
-        }
-    }
     let mut slot = 0;
     for k in 0..=job.steps {
         let keep = job.record.keeps(k, job.steps);
         let last = k == job.steps;
-        let cur = k % 2;
         stage_times(tab, k, h, &mut times);
-        let times = &times[..stages];
-        if shared && k + 1 < job.steps {
-            stage_times(tab, k + 1, h, &mut next);
-            inputs.step(0, k + 1, &next[..stages], 1 - cur);
+        let times = &times[..tab.stages];
+        if shared && !last {
+            inputs.step(0, k, times);
             if same_drive {
-                inputs.mix(&params[0], 1 - cur, &mut drives[1 - cur][..stages]);
+                inputs.mix(&params[0], drives);
             }
         }
         let mut any_alive = false;
@@ -547,13 +536,12 @@ fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
                 continue;
             }
             if !shared {
-                inputs.step(c, k, times, cur);
+                inputs.step(c, k, times);
             }
             if !same_drive {
-                inputs.mix(&params[c], cur, &mut drives[cur][..stages]);
+                inputs.mix(&params[c], drives);
             }
-            let d = &drives[cur][..stages];
-            x[c] = step::<M, L, SOLO>(job, tab, &params[c], &ax, &xc, &trig, d);
+            x[c] = step::<M, L, SOLO>(job, tab, &params[c], &ax, &xc, &trig, drives);
         }
         if keep {
             slot += 1;
@@ -584,9 +572,9 @@ struct Inputs<'a, L: Shuffle> {
     /// What the source writes (plain doubles, lane `l` of entry `j` in `raw[j][l]`).
     raw: Vec<[f64; 8]>,
     raw_rates: Vec<[f64; 8]>,
-    /// Two buffers of `speeds[s * n + i]`, rotor `i` at stage `s` of a step.
-    speeds: [Vec<L>; 2],
-    rates: [Vec<L>; 2],
+    /// `speeds[s * n + i]`: rotor `i` at stage `s` of the current step.
+    speeds: Vec<L>,
+    rates: Vec<L>,
 }
 
 impl<'a, L: Shuffle> Inputs<'a, L> {
@@ -626,20 +614,16 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
             sines,
             raw: vec![[0.0; 8]; entries],
             raw_rates: vec![[0.0; 8]; rate_entries],
-            speeds: [vec![L::splat(0.0); entries], vec![L::splat(0.0); entries]],
-            rates: [
-                vec![L::splat(0.0); rate_entries],
-                vec![L::splat(0.0); rate_entries],
-            ],
+            speeds: vec![L::splat(0.0); entries],
+            rates: vec![L::splat(0.0); rate_entries],
         }
     }
 
-    /// The speeds of chunk `c` (any chunk, if shared) at step `k`, stage times `times`, into
-    /// buffer `b`.
+    /// The speeds of chunk `c` (any chunk, if shared) at step `k`, stage times `times`.
     #[inline(always)]
-    fn step(&mut self, c: usize, k: usize, times: &[f64], b: usize) {
+    fn step(&mut self, c: usize, k: usize, times: &[f64]) {
         let (n, with_rate) = (self.n, self.with_rate);
-        let (speeds, rates) = (&mut self.speeds[b], &mut self.rates[b]);
+        let (speeds, rates) = (&mut self.speeds, &mut self.rates);
         if let Some(sine) = &mut self.sines[if self.shared { 0 } else { c }] {
             return sine.eval(n, times, with_rate, speeds, rates);
         }
@@ -659,11 +643,11 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
         }
     }
 
-    /// The drive of each stage through `p`'s mixer, from buffer `b`.
+    /// The drive of each stage through `p`'s mixer.
     #[inline(always)]
-    fn mix(&self, p: &Params<L>, b: usize, drives: &mut [DriveL<L>]) {
+    fn mix(&self, p: &Params<L>, drives: &mut [DriveL<L>]) {
         let n = self.n;
-        let (speeds, rates) = (&self.speeds[b], &self.rates[b]);
+        let (speeds, rates) = (&self.speeds, &self.rates);
         if self.held {
             let d = DriveL::mix(
                 p,

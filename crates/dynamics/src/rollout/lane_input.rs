@@ -18,7 +18,7 @@
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
 
-use super::lanes::{sin_cos, Shuffle};
+use super::lanes::{sin_cos, Lane};
 
 /// One rotor's sinusoid: offset, amplitude, omega, phase, `amplitude * omega`.
 pub type SineParams = [f64; 5];
@@ -65,13 +65,13 @@ impl Nodes {
 
 /// Sinusoid parameters in lanes, for one tableau.
 #[derive(Clone, Debug)]
-pub struct SineLanes<L: Shuffle> {
+pub struct SineLanes<L: Lane> {
     nodes: Nodes,
     layout: Layout<L>,
 }
 
 #[derive(Clone, Debug)]
-enum Layout<L: Shuffle> {
+enum Layout<L: Lane> {
     /// Shared by the batch: group `g` of the packed arguments has `omega * t + phase` in its
     /// lanes, lane `l` at the stage time of stage `stage[g][l]`; rotor `i` at node `d` reads
     /// lane `at[i][d]` (group, lane).
@@ -90,7 +90,7 @@ enum Layout<L: Shuffle> {
     PerLane(Vec<[L; 5]>),
 }
 
-impl<L: Shuffle> SineLanes<L> {
+impl<L: Lane> SineLanes<L> {
     /// For the tableau nodes `c` (the stage times are `t + c_s h`).
     fn new(c: &[f64], layout: Layout<L>) -> Self {
         Self {
