@@ -380,11 +380,39 @@ def mujoco_peer():
 
 
 def rotorpy_peer():
+    """RotorPy's ``Multirotor`` with the paper vehicle's mass, inertia, arm positions, thrust
+    and drag coefficients (no aerodynamic drag, no noise), stepped once per dt with the paper's
+    inputs as motor-speed commands. Its model differs (quaternion attitude, first-order motors
+    with time constant 1 ms here, no gyroscopic term): timed, not compared."""
     try:
-        import rotorpy  # noqa: F401
+        from rotorpy.vehicles.multirotor import Multirotor
     except ImportError:
         return None
-    return None  # pragma: no cover - wired up where it installs
+    J = np.asarray(VEH.inertia)
+    params = {
+        "mass": VEH.mass, "Ixx": J[0, 0], "Iyy": J[1, 1], "Izz": J[2, 2],
+        "Ixy": J[0, 1], "Iyz": J[1, 2], "Ixz": J[0, 2],
+        "num_rotors": VEH.n_rotors,
+        "rotor_pos": {f"r{i + 1}": np.array(r.position, dtype=float) for i, r in enumerate(VEH.rotors)},
+        "rotor_directions": np.array([r.spin for r in VEH.rotors]),
+        "rI": np.zeros(3), "c_Dx": 0.0, "c_Dy": 0.0, "c_Dz": 0.0,
+        "k_eta": VEH.k_thrust, "k_m": VEH.k_drag, "k_d": 0.0, "k_z": 0.0, "k_h": 0.0, "k_flap": 0.0,
+        "tau_m": 1e-3, "rotor_speed_min": 0.0, "rotor_speed_max": 2000.0, "motor_noise_std": 0.0,
+        "k_w": 1.0, "k_v": 1.0, "kp_att": 1.0, "kd_att": 1.0,
+    }
+    u0 = OFF + AMP * np.sin(PH)
+    state0 = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
+              "wind": np.zeros(3), "rotor_speeds": u0.copy()}
+    vehicle = Multirotor(params, initial_state=state0, control_abstraction="cmd_motor_speeds", aero=False)
+
+    def run(steps: int) -> dict:
+        state = {k: np.array(v, dtype=float) for k, v in state0.items()}
+        for k in range(steps):
+            u = OFF + AMP * np.sin(OM * k * DT + PH)
+            state = vehicle.step(state, {"cmd_motor_speeds": u}, DT)
+        return state
+
+    return run
 
 
 # -- fastrotor ----------------------------------------------------------------------------------
@@ -475,8 +503,9 @@ def main() -> None:
     mj = mujoco_peer()
     if mj is None:
         print("mujoco: not installed, skipped (pip install mujoco)")
-    if rotorpy_peer() is None:
-        print("rotorpy: not installed (or not wired up), skipped")
+    rp = rotorpy_peer()
+    if rp is None:
+        print("rotorpy: not installed, skipped (pip install rotorpy)")
     agree = check_agreement(numba_run)
     print("agreement with fastrotor N-E (max |difference| in q): "
           + ", ".join(f"{k} {v:.1e}" for k, v in agree.items()))
@@ -550,6 +579,8 @@ def main() -> None:
     if mj is not None:
         add("mujoco.rollout single", "free", 1, 6000, 1, best_of(lambda: mj(1, 6000, 1), 5))
     add("python loop", "ne", 1, 200, 1, best_of(lambda: python_rollout(x0[0], 200), 1))
+    if rp is not None:
+        add("rotorpy Multirotor", "own", 1, 200, 1, best_of(lambda: rp(200), 1))
 
     memory = None if args.quick else peak_rss(8192, 100_000, T)
 
@@ -602,6 +633,8 @@ def main() -> None:
     fs = rate("fastrotor single", "ne", 1, 1)
     if rate("numba single", "ne", 1, 1):
         ratios["single 6000 steps: fastrotor / numba"] = fs / rate("numba single", "ne", 1, 1)
+    if rate("rotorpy Multirotor", "own", 1, 1):
+        ratios["single 6000 steps: fastrotor / rotorpy Multirotor (200 steps)"] = fs / rate("rotorpy Multirotor", "own", 1, 1)
     if rate("mujoco.rollout single", "free", 1, 1):
         ratios["single 6000 steps: fastrotor / mujoco.rollout"] = fs / rate("mujoco.rollout single", "free", 1, 1)
 
