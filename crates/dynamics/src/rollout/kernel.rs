@@ -42,8 +42,9 @@ use crate::vehicle::{RigidBody, Vehicle};
 
 /// Chunks per task.
 pub const GROUP: usize = 8;
-/// Trajectories per task when samples are stored (measured on the machine of
-/// `benches/RESULTS.md`, B = 8192, AVX-512: 16 of them 63 M steps/s, 32: 71 M, 64: 45 M).
+/// Memory streams per task (measured on the machine of `benches/RESULTS.md`, B = 8192 stored,
+/// AVX-512: 16 of them 63 M steps/s, 32: 71 M, 64: 45 M; with per-trajectory held inputs
+/// stored, 64 streams 30-34 M, 32 streams 37-40 M).
 const STREAMS: usize = 32;
 /// Stages of the largest tableau (`ode5`).
 const MAX_STAGES: usize = 6;
@@ -341,17 +342,19 @@ fn parallel<L: Shuffle>(
     }
     let per = out.len() / batch;
     // Two tasks per thread or more (a task evaluates a shared input once per step for all its
-    // chunks, so fewer, larger tasks cost less), at most GROUP chunks each, and when every step is
-    // stored at most STREAMS trajectories: each is an output stream, and more streams than
-    // the hardware prefetcher follows make every store wait for its cache line.
+    // chunks, so fewer, larger tasks cost less), at most GROUP chunks each, and at most STREAMS
+    // memory streams: a stored trajectory is an output stream, a per-trajectory input an input
+    // stream, and more streams than the hardware prefetcher follows make every access wait
+    // for its cache line.
     let threads = if super::sequential() {
         1
     } else {
         rayon::current_num_threads().max(1)
     };
-    let most = match job.record {
-        Record::Final => GROUP,
-        _ => (STREAMS / L::W).clamp(1, GROUP),
+    let streams = usize::from(job.record != Record::Final) + usize::from(!src.shared());
+    let most = match streams {
+        0 => GROUP,
+        s => (STREAMS / (s * L::W)).clamp(1, GROUP),
     };
     let group = (batch / (L::W * 2 * threads)).clamp(1, most);
     let n = group * L::W;
