@@ -690,3 +690,47 @@ fn solo_trig_equals_three_sin_cos() {
     check::<F64x4>();
     check::<fastrotor_dynamics::rollout::lanes::F64x8>();
 }
+
+/// Held inputs are asked once per step and mixed once for every stage; with the
+/// rotor-acceleration torque on (a held input's rate is zero) the fast kernels still agree with
+/// the reference, alone (the lone-trajectory kernel) and in a batch, shared and per trajectory.
+#[test]
+fn held_inputs_with_rotor_acceleration_agree_with_the_reference() {
+    let kernels = fast_kernels();
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let (batch, steps) = (10, 30);
+    let veh = Vehicle::paper();
+    let q0: Vec<State> = (0..batch)
+        .map(|_| random_state(&mut rng, EulerSequence::Zyx) * 0.2)
+        .collect();
+    let data: Vec<f64> = (0..batch * steps * 4)
+        .map(|_| rng.random_range(440.0..520.0))
+        .collect();
+    let each = HeldBatch::new(&data, batch, steps, 4).unwrap();
+    let per = (steps + 1) * 12;
+    for model in ModelKind::ALL {
+        for scheme in [Scheme::Ode2, Scheme::Ode4, Scheme::Ode5] {
+            let mut cfg = config(model, scheme, EulerSequence::Zyx, Record::All);
+            cfg.options.rotor_acceleration = true;
+            let sim = Simulator::new(veh.clone(), cfg).unwrap();
+            let reference = sim.clone().with_kernel(Kernel::Reference).unwrap();
+            let (r, _) = reference.rollout_batch(&q0, &each, steps, None).unwrap();
+            for &k in &kernels {
+                let fast = sim.clone().with_kernel(k).unwrap();
+                let (f, outcomes) = fast.rollout_batch(&q0, &each, steps, None).unwrap();
+                assert!(outcomes.iter().all(|o| o.is_ok()));
+                for b in 0..batch {
+                    let what = format!("{model} {scheme} {k:?} trajectory {b}");
+                    let s = b * per..(b + 1) * per;
+                    for (x, y) in f[s.clone()].chunks(12).zip(r[s.clone()].chunks(12)) {
+                        close(x, y, 1e-11, &what);
+                    }
+                    let alone = fast
+                        .rollout(&q0[b], &held_row(&each, b, steps).0, steps)
+                        .unwrap();
+                    assert!(alone[..] == f[s], "{what}: alone vs batch");
+                }
+            }
+        }
+    }
+}
