@@ -719,7 +719,7 @@ fn held_inputs_with_rotor_acceleration_agree_with_the_reference() {
                 let fast = sim.clone().with_kernel(k).unwrap();
                 let (f, outcomes) = fast.rollout_batch(&q0, &each, steps, None).unwrap();
                 assert!(outcomes.iter().all(|o| o.is_ok()));
-                for b in 0..batch {
+                for (b, x0) in q0.iter().enumerate() {
                     let what = format!("{model} {scheme} {k:?} trajectory {b}");
                     let s = b * per..(b + 1) * per;
                     for (x, y) in f[s.clone()].chunks(12).zip(r[s.clone()].chunks(12)) {
