@@ -726,7 +726,7 @@ fn held_inputs_with_rotor_acceleration_agree_with_the_reference() {
                         close(x, y, 1e-11, &what);
                     }
                     let alone = fast
-                        .rollout(&q0[b], &held_row(&each, b, steps).0, steps)
+                        .rollout(x0, &held_row(&each, b, steps).0, steps)
                         .unwrap();
                     assert!(alone[..] == f[s], "{what}: alone vs batch");
                 }
