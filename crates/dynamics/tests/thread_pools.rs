@@ -37,9 +37,18 @@ fn pools_are_reused_and_bounded() {
             after = live_threads();
         }
         assert!(after <= bound, "{before} threads before, {after} after");
-        // The same count again starts no thread.
+        // The same count again starts no thread (once the threads of dropped pools are gone:
+        // the count is stable for 50 ms).
         sim.rollout_batch(&q0, &input, 20, Some(9)).unwrap();
-        let again = live_threads();
+        let mut again = live_threads();
+        for _ in 0..200 {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            let now = live_threads();
+            if now == again {
+                break;
+            }
+            again = now;
+        }
         sim.rollout_batch(&q0, &input, 20, Some(9)).unwrap();
         assert_eq!(live_threads(), again);
     }
