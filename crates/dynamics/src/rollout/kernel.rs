@@ -47,7 +47,7 @@ pub const GROUP: usize = 8;
 /// stored, 64 streams 30-34 M, 32 streams 37-40 M).
 const STREAMS: usize = 32;
 /// Stages of the largest tableau (`ode5`).
-const MAX_STAGES: usize = 6;
+pub(super) const MAX_STAGES: usize = 6;
 
 /// A Butcher tableau with its stage count at run time.
 #[derive(Clone, Copy, Debug)]
@@ -168,14 +168,6 @@ impl<B: InputBatch> LaneSource for Source<'_, B> {
         if self.0.len().is_none() {
             let input = self.0.get(0);
             for (s, &t) in times.iter().enumerate() {
-                if s > 0 && t == times[s - 1] {
-                    // Equal stage times (ode4's two midpoints): the same speeds.
-                    speeds.copy_within((s - 1) * n..s * n, s * n);
-                    if with_rate {
-                        rates.copy_within((s - 1) * n..s * n, s * n);
-                    }
-                    continue;
-                }
                 for i in 0..n {
                     speeds[s * n + i][0] = input.speed(i, step, t);
                     if with_rate {
@@ -564,10 +556,8 @@ struct Inputs<'a, L: Shuffle> {
     with_rate: bool,
     /// The input is shared by the batch.
     shared: bool,
-    /// Every lane's input is held over each step: asked for stage 0 only, one drive for all
-    /// stages.
-    held: bool,
-    /// The tableau's distinct nodes (stages at one node share their drive).
+    /// The stages' distinct nodes: the input is asked, and the drive mixed, once per node (a
+    /// single node for inputs held over the step).
     nodes: Nodes,
     /// A sinusoid input, in lanes (one for a shared input, else one per chunk); any other
     /// input is asked rotor by rotor.
@@ -575,7 +565,7 @@ struct Inputs<'a, L: Shuffle> {
     /// What the source writes (plain doubles, lane `l` of entry `j` in `raw[j][l]`).
     raw: Vec<[f64; 8]>,
     raw_rates: Vec<[f64; 8]>,
-    /// `speeds[s * n + i]`: rotor `i` at stage `s` of the current step.
+    /// `speeds[d * n + i]`: rotor `i` at node `d` of the current step.
     speeds: Vec<L>,
     rates: Vec<L>,
 }
@@ -591,18 +581,21 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
     ) -> Self {
         let stages = c.len();
         let shared = src.shared();
+        let held = lanes.iter().all(|chunk| (0..w).all(|l| src.held(chunk[l])));
+        let nodes = if held { Nodes::single() } else { Nodes::new(c) };
         let sines = if shared {
-            vec![src.sinusoid(lanes[0][0]).map(|p| SineLanes::shared(&p, c))]
+            vec![src
+                .sinusoid(lanes[0][0])
+                .map(|p| SineLanes::shared(&p, nodes.count))]
         } else {
             lanes
                 .iter()
                 .map(|chunk| {
                     let per: Option<Vec<_>> = (0..w).map(|l| src.sinusoid(chunk[l])).collect();
-                    per.map(|p| SineLanes::per_lane(&p, c))
+                    per.map(|p| SineLanes::per_lane(&p))
                 })
                 .collect()
         };
-        let held = lanes.iter().all(|chunk| (0..w).all(|l| src.held(chunk[l])));
         let entries = stages * n;
         let rate_entries = if with_rate { entries } else { 0 };
         Self {
@@ -612,8 +605,7 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
             n,
             with_rate,
             shared,
-            held,
-            nodes: Nodes::new(c),
+            nodes,
             sines,
             raw: vec![[0.0; 8]; entries],
             raw_rates: vec![[0.0; 8]; rate_entries],
@@ -627,10 +619,14 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
     fn step(&mut self, c: usize, k: usize, times: &[f64]) {
         let (n, with_rate) = (self.n, self.with_rate);
         let (speeds, rates) = (&mut self.speeds, &mut self.rates);
+        let mut at = [0.0; MAX_STAGES];
+        for d in 0..self.nodes.count {
+            at[d] = times[self.nodes.first[d]];
+        }
+        let times = &at[..self.nodes.count];
         if let Some(sine) = &mut self.sines[if self.shared { 0 } else { c }] {
             return sine.eval(n, times, with_rate, speeds, rates);
         }
-        let times = if self.held { &times[..1] } else { times };
         let (raw, raw_rates) = (&mut self.raw, &mut self.raw_rates);
         self.src
             .fill(&self.lanes[c], self.w, k, times, with_rate, raw, raw_rates);
@@ -651,29 +647,18 @@ impl<'a, L: Shuffle> Inputs<'a, L> {
     fn mix(&self, p: &Params<L>, drives: &mut [DriveL<L>]) {
         let n = self.n;
         let (speeds, rates) = (&self.speeds, &self.rates);
-        if self.held {
-            let d = DriveL::mix(
-                p,
-                &speeds[..n],
-                &rates[..n.min(rates.len())],
-                self.with_rate,
-            );
-            for i in 0..drives.len() {
-                drives[i] = d;
-            }
-            return;
-        }
         for i in 0..drives.len() {
             if let Some(f) = self.nodes.repeats(i) {
                 drives[i] = drives[f];
                 continue;
             }
+            let d = self.nodes.node[i] * n;
             let rate = if self.with_rate {
-                &rates[i * n..(i + 1) * n]
+                &rates[d..d + n]
             } else {
                 &[]
             };
-            drives[i] = DriveL::mix(p, &speeds[i * n..(i + 1) * n], rate, self.with_rate);
+            drives[i] = DriveL::mix(p, &speeds[d..d + n], rate, self.with_rate);
         }
     }
 }

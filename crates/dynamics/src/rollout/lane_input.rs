@@ -3,14 +3,14 @@
 //! `u_i(t) = offset_i + amplitude_i sin(omega_i t + phase_i)` and
 //! `u_dot_i(t) = (amplitude_i omega_i) cos(omega_i t + phase_i)`, with the operations of
 //! `input.rs` in the same order (so the same roundings) and the vectorized [`sin_cos`] (< 2 ulp)
-//! for the C library's sine. Stages with the same node `c_s` of the tableau (`ode4`'s two
-//! midpoints) are evaluated once.
+//! for the C library's sine, at the distinct nodes of the tableau ([`Nodes`]: `ode4`'s two
+//! midpoints are one).
 //!
 //! - Per-trajectory sinusoids: one trajectory per lane, one `sin_cos` per rotor and node.
 //! - A sinusoid shared by the batch: the distinct arguments of a step, one per pair of a distinct
 //!   `(omega, phase)` and a distinct node, are packed into the lanes (the paper's inputs, four
 //!   rotors at one frequency, under `ode4`'s three nodes: one `sin_cos` per step), then each
-//!   rotor's speed is formed from its lane, broadcast.
+//!   rotor's speed is formed in scalar from its lane and splatted.
 //!
 //! Both give the same bits for the same trajectory, as every lane of [`sin_cos`] is exact on its
 //! own.
@@ -18,13 +18,11 @@
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
 
+use super::kernel::MAX_STAGES;
 use super::lanes::{sin_cos, Lane};
 
 /// One rotor's sinusoid: offset, amplitude, omega, phase, `amplitude * omega`.
 pub type SineParams = [f64; 5];
-
-/// Stages of the largest tableau.
-const MAX_STAGES: usize = 6;
 
 /// The distinct nodes `c_s` of a tableau: stages at the same node (`ode4`'s two midpoints)
 /// have the same input, evaluated once.
@@ -55,6 +53,15 @@ impl Nodes {
         Self { node, first, count }
     }
 
+    /// Every stage at one node: an input held over the step.
+    pub fn single() -> Self {
+        Self {
+            node: [0; MAX_STAGES],
+            first: [0; MAX_STAGES],
+            count: 1,
+        }
+    }
+
     /// Whether stage `s` repeats an earlier stage's node.
     #[inline(always)]
     pub fn repeats(&self, s: usize) -> Option<usize> {
@@ -63,24 +70,18 @@ impl Nodes {
     }
 }
 
-/// Sinusoid parameters in lanes, for one tableau.
+/// Sinusoid parameters in lanes, evaluated at the distinct nodes of one tableau.
 #[derive(Clone, Debug)]
-pub struct SineLanes<L: Lane> {
-    nodes: Nodes,
-    layout: Layout<L>,
-}
-
-#[derive(Clone, Debug)]
-enum Layout<L: Lane> {
+pub enum SineLanes<L: Lane> {
     /// Shared by the batch: group `g` of the packed arguments has `omega * t + phase` in its
-    /// lanes, lane `l` at the stage time of stage `stage[g][l]`; rotor `i` at node `d` reads
-    /// lane `at[i][d]` (group, lane).
+    /// lanes, lane `l` at the time of node `node[g][l]`; rotor `i` at node `d` reads lane
+    /// `at[i][d]` (group, lane).
     Shared {
         /// Per rotor: offset, amplitude, `amplitude * omega`.
         rotors: Vec<[f64; 3]>,
         omega: Vec<L>,
         phase: Vec<L>,
-        stage: Vec<[usize; 8]>,
+        node: Vec<[usize; 8]>,
         at: Vec<[(usize, usize); MAX_STAGES]>,
         /// The packed sines and cosines of a step, lane by lane.
         sines: Vec<[f64; 8]>,
@@ -91,18 +92,8 @@ enum Layout<L: Lane> {
 }
 
 impl<L: Lane> SineLanes<L> {
-    /// For the tableau nodes `c` (the stage times are `t + c_s h`).
-    fn new(c: &[f64], layout: Layout<L>) -> Self {
-        Self {
-            nodes: Nodes::new(c),
-            layout,
-        }
-    }
-
-    /// A sinusoid shared by every lane, `rotors[i]` for rotor `i`, under the nodes `c`.
-    pub fn shared(rotors: &[SineParams], c: &[f64]) -> Self {
-        let mut this = Self::new(c, Layout::PerLane(Vec::new()));
-        let (nodes, first) = (this.nodes.count, this.nodes.first);
+    /// A sinusoid shared by every lane, `rotors[i]` for rotor `i`, at `nodes` distinct nodes.
+    pub fn shared(rotors: &[SineParams], nodes: usize) -> Self {
         let bits = |r: &SineParams| (r[2].to_bits(), r[3].to_bits());
         let mut pairs: Vec<&SineParams> = Vec::new();
         let mut pair_of = Vec::new();
@@ -123,12 +114,12 @@ impl<L: Lane> SineLanes<L> {
         let lanes = |f: &dyn Fn(usize) -> f64| -> Vec<L> {
             (0..groups).map(|g| L::from_fn(|l| f(arg(g, l)))).collect()
         };
-        this.layout = Layout::Shared {
+        Self::Shared {
             rotors: rotors.iter().map(|r| [r[0], r[1], r[4]]).collect(),
             omega: lanes(&|j| pairs[j / nodes][2]),
             phase: lanes(&|j| pairs[j / nodes][3]),
-            stage: (0..groups)
-                .map(|g| std::array::from_fn(|l| first[arg(g, l.min(L::W - 1)) % nodes]))
+            node: (0..groups)
+                .map(|g| std::array::from_fn(|l| arg(g, l.min(L::W - 1)) % nodes))
                 .collect(),
             at: pair_of
                 .iter()
@@ -141,21 +132,20 @@ impl<L: Lane> SineLanes<L> {
                 .collect(),
             sines: vec![[0.0; 8]; groups],
             cosines: vec![[0.0; 8]; groups],
-        };
-        this
+        }
     }
 
-    /// One sinusoid per lane, `lanes[l][i]` for rotor `i` of lane `l`, under the nodes `c`.
-    pub fn per_lane(lanes: &[Vec<SineParams>], c: &[f64]) -> Self {
+    /// One sinusoid per lane, `lanes[l][i]` for rotor `i` of lane `l`.
+    pub fn per_lane(lanes: &[Vec<SineParams>]) -> Self {
         let n = lanes[0].len();
         let rotors = (0..n)
             .map(|i| std::array::from_fn(|k| L::from_fn(|l| lanes[l.min(lanes.len() - 1)][i][k])))
             .collect();
-        Self::new(c, Layout::PerLane(rotors))
+        Self::PerLane(rotors)
     }
 
-    /// `speeds[s * n + i]` (and `rates`, if `with_rate`) of rotor `i` at stage time
-    /// `times[s]`.
+    /// `speeds[d * n + i]` (and `rates`, if `with_rate`) of rotor `i` at `times[d]`, the time
+    /// of node `d`.
     #[inline(always)]
     pub fn eval(
         &mut self,
@@ -165,26 +155,24 @@ impl<L: Lane> SineLanes<L> {
         speeds: &mut [L],
         rates: &mut [L],
     ) {
-        let (nodes, first) = (self.nodes.count, self.nodes.first);
-        match &mut self.layout {
-            Layout::PerLane(rotors) => {
-                for d in 0..nodes {
-                    let s = first[d];
-                    let t = L::splat(times[s]);
+        match self {
+            Self::PerLane(rotors) => {
+                for (d, &t) in times.iter().enumerate() {
+                    let t = L::splat(t);
                     for (i, p) in rotors.iter().enumerate() {
                         let (sin, cos) = sin_cos(p[2] * t + p[3]);
-                        speeds[s * n + i] = p[0] + p[1] * sin;
+                        speeds[d * n + i] = p[0] + p[1] * sin;
                         if with_rate {
-                            rates[s * n + i] = p[4] * cos;
+                            rates[d * n + i] = p[4] * cos;
                         }
                     }
                 }
             }
-            Layout::Shared {
+            Self::Shared {
                 rotors,
                 omega,
                 phase,
-                stage,
+                node,
                 at,
                 sines,
                 cosines,
@@ -192,32 +180,20 @@ impl<L: Lane> SineLanes<L> {
                 for g in 0..sines.len() {
                     let mut t = [0.0; 8];
                     for l in 0..L::W {
-                        t[l] = times[stage[g][l]];
+                        t[l] = times[node[g][l]];
                     }
                     let (sin, cos) = sin_cos(omega[g] * L::load(&t) + phase[g]);
                     sin.store(&mut sines[g]);
                     cos.store(&mut cosines[g]);
                 }
                 // Every lane alike: the same operations in scalar, then splat.
-                for d in 0..nodes {
-                    let s = first[d];
+                for d in 0..times.len() {
                     for (i, p) in rotors.iter().enumerate() {
                         let (g, l) = at[i][d];
-                        speeds[s * n + i] = L::splat(p[0] + p[1] * sines[g][l]);
+                        speeds[d * n + i] = L::splat(p[0] + p[1] * sines[g][l]);
                         if with_rate {
-                            rates[s * n + i] = L::splat(p[2] * cosines[g][l]);
+                            rates[d * n + i] = L::splat(p[2] * cosines[g][l]);
                         }
-                    }
-                }
-            }
-        }
-        // Stages at a node already evaluated copy its speeds.
-        for s in 0..times.len() {
-            if let Some(f) = self.nodes.repeats(s) {
-                for i in 0..n {
-                    speeds[s * n + i] = speeds[f * n + i];
-                    if with_rate {
-                        rates[s * n + i] = rates[f * n + i];
                     }
                 }
             }
