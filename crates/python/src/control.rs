@@ -18,16 +18,11 @@ use numpy::{
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::errors::{CoreError, CoreResult};
+use crate::errors::{contiguous, CoreError, CoreResult};
 use crate::vehicle::VehicleParts;
 
 /// A (M, k) float array with a (M,) companion array.
 type ArrayPair<'py, T> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<T>>);
-
-fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, name: &str) -> CoreResult<&'a [f64]> {
-    Ok(a.as_slice()
-        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?)
-}
 
 fn contiguous2<'a>(
     a: &'a PyReadonlyArray2<'_, f64>,
@@ -37,8 +32,7 @@ fn contiguous2<'a>(
     if a.shape()[1] != cols {
         return Err(Error::shape(name, format!("(N, {cols})"), format!("{:?}", a.shape())).into());
     }
-    Ok(a.as_slice()
-        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?)
+    contiguous(a, name)
 }
 
 fn vec3(v: &[f64], name: &str) -> CoreResult<Vector3<f64>> {

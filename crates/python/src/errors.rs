@@ -60,3 +60,16 @@ impl From<CoreError> for PyErr {
 
 /// `Result` with the core error, convertible to `PyResult` with `?`.
 pub type CoreResult<T> = Result<T, CoreError>;
+
+/// The data of `a`, or the shape error naming `name` if it is not C-contiguous.
+pub fn contiguous<'a, T, D>(
+    a: &'a numpy::PyReadonlyArray<'_, T, D>,
+    name: &str,
+) -> CoreResult<&'a [T]>
+where
+    T: numpy::Element,
+    D: numpy::ndarray::Dimension,
+{
+    Ok(a.as_slice()
+        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?)
+}

@@ -10,15 +10,13 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-use crate::errors::{CoreError, CoreResult};
+use crate::errors::{contiguous, CoreError, CoreResult};
 
 fn vectors(a: &PyReadonlyArray2<'_, f64>, name: &str) -> CoreResult<Vec<Vector3<f64>>> {
     if a.shape()[1] != 3 {
         return Err(Error::shape(name, "(..., 3)", format!("{:?}", a.shape())).into());
     }
-    let s = a
-        .as_slice()
-        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?;
+    let s = contiguous(a, name)?;
     Ok(s.chunks_exact(3).map(Vector3::from_column_slice).collect())
 }
 

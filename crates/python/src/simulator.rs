@@ -17,7 +17,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-use crate::errors::{CoreError, CoreResult};
+use crate::errors::{contiguous, CoreError, CoreResult};
 use crate::vehicle::VehicleParts;
 
 /// A validated vehicle with its settings (see `fastrotor.Simulator` for the public API).
@@ -31,9 +31,7 @@ fn states(q: &PyReadonlyArray2<'_, f64>, name: &str) -> CoreResult<Vec<State>> {
     if shape[1] != 12 {
         return Err(Error::shape(name, "(..., 12)", format!("{shape:?}")).into());
     }
-    let data = q
-        .as_slice()
-        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?;
+    let data = contiguous(q, name)?;
     Ok(data
         .chunks_exact(12)
         .map(State::from_column_slice)
@@ -62,14 +60,6 @@ pub struct FleetParts<'py> {
     rotor_inertia: PyReadonlyArray1<'py, f64>,
     #[pyo3(item)]
     gravity: PyReadonlyArray1<'py, f64>,
-}
-
-fn contiguous<'a, D>(a: &'a numpy::PyReadonlyArray<'_, f64, D>, name: &str) -> CoreResult<&'a [f64]>
-where
-    D: numpy::ndarray::Dimension,
-{
-    Ok(a.as_slice()
-        .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?)
 }
 
 impl FleetParts<'_> {
@@ -361,18 +351,9 @@ impl PySimulator {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let x = states(&q, "q")?;
         let n = u.shape()[1];
-        let contiguous = |name: &'static str| {
-            move |_| {
-                CoreError(Error::shape(
-                    name,
-                    "a C-contiguous array",
-                    "a non-contiguous array",
-                ))
-            }
-        };
-        let speeds = u.as_slice().map_err(contiguous("u"))?;
+        let speeds = contiguous(&u, "u")?;
         let rates = match &u_dot {
-            Some(a) => Some(a.as_slice().map_err(contiguous("u_dot"))?),
+            Some(a) => Some(contiguous(a, "u_dot")?),
             None => None,
         };
         if speeds.len() != x.len() * n || rates.is_some_and(|r| r.len() != speeds.len()) {

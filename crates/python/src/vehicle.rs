@@ -6,7 +6,7 @@ use fastrotor_dynamics::{Error, Rotor, Vehicle};
 use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
 
-use crate::errors::CoreResult;
+use crate::errors::{contiguous, CoreResult};
 
 /// The parts of a vehicle, as the Python side sends them.
 #[derive(FromPyObject)]
@@ -32,18 +32,9 @@ pub struct VehicleParts<'py> {
 impl VehicleParts<'_> {
     /// The validated core vehicle.
     pub fn build(&self) -> CoreResult<Vehicle> {
-        let inertia = self
-            .inertia
-            .as_slice()
-            .map_err(|_| Error::shape("inertia", "contiguous (9,)", "non-contiguous"))?;
-        let positions = self
-            .positions
-            .as_slice()
-            .map_err(|_| Error::shape("positions", "contiguous", "non-contiguous"))?;
-        let spins = self
-            .spins
-            .as_slice()
-            .map_err(|_| Error::shape("spins", "contiguous", "non-contiguous"))?;
+        let inertia = contiguous(&self.inertia, "inertia")?;
+        let positions = contiguous(&self.positions, "positions")?;
+        let spins = contiguous(&self.spins, "spins")?;
         if inertia.len() != 9 {
             return Err(
                 Error::shape("inertia", "(3, 3)", format!("{} values", inertia.len())).into(),
@@ -78,9 +69,7 @@ impl VehicleParts<'_> {
 
 /// A validated symmetric positive-definite inertia from a flat row-major (9,) array.
 pub fn inertia_matrix(a: &PyReadonlyArray1<'_, f64>) -> CoreResult<Matrix3<f64>> {
-    let j = a
-        .as_slice()
-        .map_err(|_| Error::shape("inertia", "contiguous (9,)", "non-contiguous"))?;
+    let j = contiguous(a, "inertia")?;
     if j.len() != 9 {
         return Err(Error::shape("inertia", "(3, 3)", format!("{} values", j.len())).into());
     }
