@@ -35,6 +35,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
+use crate::models::{c, Real};
 use crate::vehicle::Drive;
 
 /// A first-order motor per rotor: `u_dot_i = (clamp(u_cmd_i, u_min, u_max) - u_i) / tau_m`.
@@ -81,7 +82,22 @@ impl Motor {
     /// `u_dot = (clamp(command, u_min, u_max) - speed) / tau_m`, rad/s^2 (not for an ideal motor).
     #[inline(always)]
     pub fn speed_rate(&self, command: f64, speed: f64) -> f64 {
-        (command.clamp(self.speed_min, self.speed_max) - speed) / self.time_constant
+        self.speed_rate_t(command, speed)
+    }
+
+    /// [`Motor::speed_rate`] over any real scalar (the clamp is `f64::clamp`'s: a NaN command
+    /// stays NaN; outside the bounds the rate does not depend on the command).
+    #[inline(always)]
+    pub(crate) fn speed_rate_t<T: Real>(&self, command: T, speed: T) -> T {
+        let (lo, hi) = (c::<T>(self.speed_min), c::<T>(self.speed_max));
+        let mut u = command;
+        if u < lo {
+            u = lo;
+        }
+        if u > hi {
+            u = hi;
+        }
+        (u - speed) / c::<T>(self.time_constant)
     }
 
     /// Checks that an explicit step of `dt` (s) is stable on this motor: `dt <= 2 tau_m` (the
@@ -186,15 +202,16 @@ impl Drag {
     }
 }
 
-/// The drag forces and moment at one state (see the [module docs](self)).
+/// The drag forces and moment at one state (see the [module docs](self)); `T = f64` but in
+/// [`crate::jacobian`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct DragWrench {
+pub struct DragWrench<T: nalgebra::Scalar = f64> {
     /// Rotor plus parasitic drag, body frame, N.
-    pub body_force: Vector3<f64>,
+    pub body_force: Vector3<T>,
     /// Linear drag, world frame, N.
-    pub world_force: Vector3<f64>,
+    pub world_force: Vector3<T>,
     /// Moment of the rotor drag about the centre of mass, body frame, N m.
-    pub moment: Vector3<f64>,
+    pub moment: Vector3<T>,
 }
 
 /// The drag of `drag` at world velocity `p_dot`, body velocity `v = R^T p_dot`, body rate
@@ -215,19 +232,41 @@ pub fn drag_wrench(
     v: &Vector3<f64>,
     omega: &Vector3<f64>,
 ) -> DragWrench {
+    drag_wrench_t(drag, drive, rotation, p_dot, v, omega)
+}
+
+/// [`drag_wrench`] over any real scalar (the same operations). `|v_a|` has no derivative at
+/// `v_a = 0` (at hover in calm air), but `|v_a| v_a` does, and it is zero there: `|v_a|` is
+/// taken as the constant 0 at that point, so that the dual numbers of [`crate::jacobian`] carry
+/// the exact (zero) rate instead of `0 / 0` (the value, on `f64` too, is the same 0).
+#[inline(always)]
+pub(crate) fn drag_wrench_t<T: Real>(
+    drag: &Drag,
+    drive: &Drive<T>,
+    rotation: &Matrix3<T>,
+    p_dot: &Vector3<T>,
+    v: &Vector3<T>,
+    omega: &Vector3<T>,
+) -> DragWrench<T> {
     let wind = Vector3::from(drive.wind);
     let v_a = v - rotation.tr_mul(&wind);
-    let c = Vector3::from(drag.parasitic);
-    let mut body_force = -(v_a.norm() * c.component_mul(&v_a));
+    let cd = Vector3::from(drag.parasitic.map(c::<T>));
+    let speed = if v_a.norm_squared() == T::zero() {
+        T::zero()
+    } else {
+        v_a.norm()
+    };
+    let mut body_force = -(cd.component_mul(&v_a) * speed);
     let mut moment = Vector3::zeros();
     if drag.has_rotor_drag() {
-        let d = Vector3::new(drag.rotor[0], drag.rotor[0], drag.rotor[1]);
+        let (kd, kz) = (c::<T>(drag.rotor[0]), c::<T>(drag.rotor[1]));
+        let d = Vector3::new(kd, kd, kz);
         let p = Vector3::from(drive.speed_moment);
         let hub = v_a * drive.speed_sum + omega.cross(&p);
         body_force -= d.component_mul(&hub);
         moment = Matrix3::from(drive.rotor_drag_rate) * omega - p.cross(&d.component_mul(&v_a));
     }
-    let world_force = -Vector3::from(drag.linear).component_mul(&(p_dot - wind));
+    let world_force = -Vector3::from(drag.linear.map(c::<T>)).component_mul(&(p_dot - wind));
     DragWrench {
         body_force,
         world_force,

@@ -36,6 +36,7 @@ pub mod control;
 pub mod effects;
 pub mod error;
 pub mod input;
+pub mod jacobian;
 mod lanes;
 pub mod models;
 pub mod rollout;

@@ -15,6 +15,7 @@ use std::str::FromStr;
 
 use crate::error::Error;
 use crate::lanes::Lane;
+use crate::models::Real;
 use nalgebra::SVector;
 
 /// Stages of the largest tableau ([`ODE5`]).
@@ -82,9 +83,22 @@ impl Tableau {
         t: f64,
         h: f64,
         x: &SVector<f64, D>,
-        mut f: impl FnMut(f64, &SVector<f64, D>) -> SVector<f64, D>,
+        f: impl FnMut(f64, &SVector<f64, D>) -> SVector<f64, D>,
     ) -> SVector<f64, D> {
-        let x: [f64; D] = (*x).into();
+        self.step_t(t, h, x, f)
+    }
+
+    /// [`Tableau::step`] over any real scalar (`f64`, or the dual numbers through which
+    /// [`crate::jacobian`] differentiates a step).
+    #[inline(always)]
+    pub(crate) fn step_t<T: Real, const D: usize>(
+        &self,
+        t: f64,
+        h: f64,
+        x: &SVector<T, D>,
+        mut f: impl FnMut(f64, &SVector<T, D>) -> SVector<T, D>,
+    ) -> SVector<T, D> {
+        let x: [T; D] = (*x).into();
         let out = self.step_lanes(h, &x, |i, xi| {
             f(t + self.c[i] * h, &SVector::from(*xi)).into()
         });

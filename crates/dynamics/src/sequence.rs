@@ -19,7 +19,7 @@
 //! `W` does not depend on `eta3`. The middle angle carries the singularity: `det W = 0` where
 //! `cos(eta2) = 0` (Tait-Bryan) or `sin(eta2) = 0` (proper Euler).
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, RealField, Vector3};
 use std::fmt;
 use std::str::FromStr;
 
@@ -97,7 +97,7 @@ impl<L> Trig<L> {
 
 /// `R_k(t) v` (or `R_k(t)^T v` with `s` negated) for a rotation about coordinate axis `k`.
 #[inline(always)]
-fn rotate(k: usize, c: f64, s: f64, v: Vector3<f64>) -> Vector3<f64> {
+fn rotate<T: RealField + Copy>(k: usize, c: T, s: T, v: Vector3<T>) -> Vector3<T> {
     let i = (k + 1) % 3;
     let j = (k + 2) % 3;
     let mut out = v;
@@ -107,9 +107,9 @@ fn rotate(k: usize, c: f64, s: f64, v: Vector3<f64>) -> Vector3<f64> {
 }
 
 #[inline(always)]
-fn unit(k: usize) -> Vector3<f64> {
+fn unit<T: RealField + Copy>(k: usize) -> Vector3<T> {
     let mut e = Vector3::zeros();
-    e[k] = 1.0;
+    e[k] = T::one();
     e
 }
 
@@ -187,9 +187,10 @@ impl EulerSequence {
         self.rotation_trig(&Trig::new(eta))
     }
 
-    /// [`EulerSequence::rotation`] from precomputed sines and cosines.
+    /// [`EulerSequence::rotation`] from precomputed sines and cosines (of `f64` angles, or of
+    /// any real scalar: the dual numbers of [`crate::jacobian`]).
     #[inline]
-    pub fn rotation_trig(self, t: &Trig) -> Matrix3<f64> {
+    pub fn rotation_trig<T: RealField + Copy>(self, t: &Trig<T>) -> Matrix3<T> {
         let [a, b, c] = self.axes();
         let col = |k: usize| {
             let v = rotate(c, t.c[0], t.s[0], unit(k));
@@ -220,7 +221,7 @@ impl EulerSequence {
 
     /// The three columns of `W` (before assembling), shared by `W` and its partials.
     #[inline(always)]
-    fn w_columns(self, t: &Trig) -> [Vector3<f64>; 3] {
+    fn w_columns<T: RealField + Copy>(self, t: &Trig<T>) -> [Vector3<T>; 3] {
         let [a, b, c] = self.axes();
         let col1 = unit(c);
         // R_c(eta1)^T e_b
@@ -230,9 +231,9 @@ impl EulerSequence {
         [col1, col2, col3]
     }
 
-    /// [`EulerSequence::w_matrix`] from precomputed sines and cosines.
+    /// [`EulerSequence::w_matrix`] from precomputed sines and cosines (any real scalar).
     #[inline]
-    pub fn w_matrix_trig(self, t: &Trig) -> Matrix3<f64> {
+    pub fn w_matrix_trig<T: RealField + Copy>(self, t: &Trig<T>) -> Matrix3<T> {
         Matrix3::from_columns(&self.w_columns(t))
     }
 
@@ -244,13 +245,13 @@ impl EulerSequence {
         self.w_partials_trig(&Trig::new(eta))
     }
 
-    /// [`EulerSequence::w_partials`] from precomputed sines and cosines.
+    /// [`EulerSequence::w_partials`] from precomputed sines and cosines (any real scalar).
     #[inline]
-    pub fn w_partials_trig(self, t: &Trig) -> [Matrix3<f64>; 3] {
+    pub fn w_partials_trig<T: RealField + Copy>(self, t: &Trig<T>) -> [Matrix3<T>; 3] {
         let [a, b, c] = self.axes();
         let [_, col2, col3] = self.w_columns(t);
-        let e_c = unit(c);
-        let e_b = unit(b);
+        let e_c: Vector3<T> = unit(c);
+        let e_b: Vector3<T> = unit(b);
         let z = Vector3::zeros();
         let d1 = Matrix3::from_columns(&[z, -e_c.cross(&col2), -e_c.cross(&col3)]);
         let rb_t_ea = rotate(b, t.c[1], -t.s[1], unit(a));

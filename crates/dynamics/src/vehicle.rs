@@ -15,6 +15,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::effects::{Drag, Motor};
 use crate::error::{Error, Result, G};
 use crate::lanes::Lane;
+use crate::models::{c, Real};
 
 /// The magnitudes a vehicle's positive parameters may have (mass, k_thrust, the principal
 /// moments of inertia, a non-zero k_drag, rotor_inertia or gravity), SI: wide
@@ -644,17 +645,38 @@ impl Mixer {
         self.with_rotor_drag(mix(&self.columns, &speed, rate, true), speed)
     }
 
+    /// [`Mixer::drive_with_rate`] (or with `with_rate` false, [`Mixer::drive`]) over any real
+    /// scalar: the same mixer on the dual numbers of [`crate::jacobian`].
+    #[inline]
+    pub(crate) fn drive_t<T: Real>(
+        &self,
+        speed: impl Fn(usize) -> T,
+        rate: impl Fn(usize) -> T,
+        with_rate: bool,
+    ) -> Drive<T> {
+        let columns: Vec<RotorColumn<T>> = self
+            .columns
+            .iter()
+            .map(|col| RotorColumn {
+                thrust: c::<T>(col.thrust),
+                moment: col.moment.map(c::<T>),
+                spin: c::<T>(col.spin),
+            })
+            .collect();
+        self.with_rotor_drag(mix(&columns, &speed, rate, with_rate), speed)
+    }
+
     /// `drive` with the rotor-drag sums `U`, `P`, `Q` of the speeds `speed(i)` (if the vehicle
     /// has rotor drag; else `drive` as it is).
     #[inline(always)]
-    fn with_rotor_drag(&self, mut d: Drive, speed: impl Fn(usize) -> f64) -> Drive {
+    fn with_rotor_drag<T: Real>(&self, mut d: Drive<T>, speed: impl Fn(usize) -> T) -> Drive<T> {
         if let Some(rd) = &self.rotor_drag {
-            let (mut p, mut q) = (Vector3::zeros(), Matrix3::zeros());
+            let (mut p, mut q) = (Vector3::<T>::zeros(), Matrix3::<T>::zeros());
             for (i, (r, rate)) in rd.positions.iter().zip(&rd.rates).enumerate() {
                 let u = speed(i);
                 d.speed_sum += u;
-                p += r * u;
-                q += rate * u;
+                p += r.map(c::<T>) * u;
+                q += rate.map(c::<T>) * u;
             }
             d.speed_moment = p.into();
             d.rotor_drag_rate = q.into();

@@ -9,7 +9,7 @@
 //! It takes the body torque `M` as if it were the generalized force conjugate to `eta`
 //! (eq. 16), which holds only where `W = I`; it is therefore not equivalent to Newton-Euler.
 
-use crate::models::{lagrange, Model, ModelKind, ModelOptions, State};
+use crate::models::{lagrange, Equations, Model, ModelKind, ModelOptions, Real, State};
 use crate::vehicle::{Drive, RigidBody};
 
 /// The literature Euler-Lagrange model.
@@ -40,20 +40,40 @@ impl Model for EulerLagrange {
     }
 
     fn native_from_q(&self, q: &State) -> State {
-        *q
+        self.native_from_q_t(q)
     }
 
     fn q_from_native(&self, x: &State) -> State {
+        self.q_from_native_t(x)
+    }
+
+    #[inline]
+    fn derivative(&self, x: &State, drive: &Drive) -> State {
+        self.derivative_t(x, drive)
+    }
+
+    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
+        self.q_derivative_t(q, drive)
+    }
+}
+
+impl Equations for EulerLagrange {
+    fn native_from_q_t<T: Real>(&self, q: &State<T>) -> State<T> {
+        *q
+    }
+
+    fn q_from_native_t<T: Real>(&self, x: &State<T>) -> State<T> {
         *x
     }
 
     /// Generalized torque `tau = M + M_g` (eq. 16).
-    #[inline]
-    fn derivative(&self, x: &State, drive: &Drive) -> State {
-        lagrange::derivative(&self.body, &self.options, x, drive, |_w, m| *m)
+    #[inline(always)]
+    fn derivative_t<T: Real>(&self, x: &State<T>, drive: &Drive<T>) -> State<T> {
+        lagrange::derivative_t(&self.body, &self.options, x, drive, |_w, m| *m)
     }
 
-    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
-        self.derivative(q, drive)
+    #[inline(always)]
+    fn q_derivative_t<T: Real>(&self, q: &State<T>, drive: &Drive<T>) -> State<T> {
+        self.derivative_t(q, drive)
     }
 }

@@ -10,26 +10,29 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::effects::drag_wrench;
-use crate::models::{body_torque, join, split, world_acceleration, ModelOptions, State};
+use crate::effects::drag_wrench_t;
+use crate::lanes::Lane;
+use crate::models::{
+    body_torque_t, c, join, split, world_acceleration_t, ModelOptions, Real, State,
+};
 use crate::sequence::{EulerSequence, Trig};
 use crate::vehicle::{Drive, RigidBody};
 
-/// The Lagrangian quantities at `(eta, eta_dot)`.
+/// The Lagrangian quantities at `(eta, eta_dot)` (`T = f64` but in [`crate::jacobian`]).
 #[derive(Clone, Copy, Debug)]
-pub struct LagrangeTerms {
+pub struct LagrangeTerms<T: nalgebra::Scalar = f64> {
     /// `R(eta)`, body to world.
-    pub rotation: Matrix3<f64>,
+    pub rotation: Matrix3<T>,
     /// `W(eta)`.
-    pub w_mat: Matrix3<f64>,
+    pub w_mat: Matrix3<T>,
     /// `omega = W eta_dot`, body rates.
-    pub omega: Vector3<f64>,
+    pub omega: Vector3<T>,
     /// `J_R = W^T J W`.
-    pub j_r: Matrix3<f64>,
+    pub j_r: Matrix3<T>,
     /// `C(eta, eta_dot) eta_dot`.
-    pub c_eta_dot: Vector3<f64>,
+    pub c_eta_dot: Vector3<T>,
     /// `W_dot eta_dot`.
-    pub w_dot_eta_dot: Vector3<f64>,
+    pub w_dot_eta_dot: Vector3<T>,
 }
 
 impl LagrangeTerms {
@@ -41,7 +44,31 @@ impl LagrangeTerms {
         eta: &Vector3<f64>,
         eta_dot: &Vector3<f64>,
     ) -> Self {
-        let trig = Trig::new(eta);
+        Self::of(seq, j, eta, eta_dot)
+    }
+
+    /// Solves `J_R x = rhs` (Cholesky; NaN where `J_R` is singular).
+    #[inline]
+    pub fn solve(&self, rhs: &Vector3<f64>) -> Vector3<f64> {
+        self.solve_t(rhs)
+    }
+}
+
+// The bounds sit on the (crate-private) methods: `Real` is private to the crate.
+impl<T: nalgebra::Scalar> LagrangeTerms<T> {
+    /// [`LagrangeTerms::new`] over any real scalar.
+    #[inline(always)]
+    pub(crate) fn of(
+        seq: EulerSequence,
+        j: &Matrix3<f64>,
+        eta: &Vector3<T>,
+        eta_dot: &Vector3<T>,
+    ) -> Self
+    where
+        T: Real,
+    {
+        let j = j.map(c::<T>);
+        let trig = Trig::of([eta[0], eta[1], eta[2]]);
         let rotation = seq.rotation_trig(&trig);
         let w_mat = seq.w_matrix_trig(&trig);
         // dW/d eta3 = 0: W depends on eta1 and eta2 only.
@@ -52,7 +79,7 @@ impl LagrangeTerms {
         let a2 = d2 * eta_dot;
         let w_dot_eta_dot = a1 * eta_dot[0] + a2 * eta_dot[1];
         let w_dot_t_h = d1.tr_mul(&h) * eta_dot[0] + d2.tr_mul(&h) * eta_dot[1];
-        let half_grad = Vector3::new(a1.dot(&h), a2.dot(&h), 0.0);
+        let half_grad = Vector3::new(a1.dot(&h), a2.dot(&h), T::zero());
         let jw = j * w_mat;
         let c_eta_dot = w_dot_t_h + jw.tr_mul(&w_dot_eta_dot) - half_grad;
         let j_r = w_mat.tr_mul(&jw);
@@ -66,12 +93,15 @@ impl LagrangeTerms {
         }
     }
 
-    /// Solves `J_R x = rhs` (Cholesky; NaN where `J_R` is singular).
-    #[inline]
-    pub fn solve(&self, rhs: &Vector3<f64>) -> Vector3<f64> {
+    /// [`LagrangeTerms::solve`] over any real scalar.
+    #[inline(always)]
+    pub(crate) fn solve_t(&self, rhs: &Vector3<T>) -> Vector3<T>
+    where
+        T: Real,
+    {
         match self.j_r.cholesky() {
             Some(ch) => ch.solve(rhs),
-            None => Vector3::repeat(f64::NAN),
+            None => Vector3::repeat(<T as Lane>::splat(f64::NAN)),
         }
     }
 }
@@ -105,18 +135,30 @@ pub fn derivative(
     drive: &Drive,
     generalized: impl Fn(&Matrix3<f64>, &Vector3<f64>) -> Vector3<f64>,
 ) -> State {
+    derivative_t(body, options, q, drive, generalized)
+}
+
+/// [`derivative`] over any real scalar.
+#[inline(always)]
+pub(crate) fn derivative_t<T: Real>(
+    body: &RigidBody,
+    options: &ModelOptions,
+    q: &State<T>,
+    drive: &Drive<T>,
+    generalized: impl Fn(&Matrix3<T>, &Vector3<T>) -> Vector3<T>,
+) -> State<T> {
     let [_, eta, p_dot, eta_dot] = split(q);
-    let t = LagrangeTerms::new(options.sequence, &body.inertia, &eta, &eta_dot);
-    let mut m = body_torque(body, options, &t.omega, drive);
-    let mut p_ddot = world_acceleration(body, &t.rotation, drive);
+    let t = LagrangeTerms::of(options.sequence, &body.inertia, &eta, &eta_dot);
+    let mut m = body_torque_t(body, options, &t.omega, drive);
+    let mut p_ddot = world_acceleration_t(body, &t.rotation, drive);
     if !body.drag.is_zero() {
         // DESIGN.md section 7: R (body forces) + world force join T R e3; the moment joins M.
         let v = t.rotation.tr_mul(&p_dot);
-        let f = drag_wrench(&body.drag, drive, &t.rotation, &p_dot, &v, &t.omega);
-        p_ddot += (t.rotation * f.body_force + f.world_force) / body.mass;
+        let f = drag_wrench_t(&body.drag, drive, &t.rotation, &p_dot, &v, &t.omega);
+        p_ddot += (t.rotation * f.body_force + f.world_force) / c::<T>(body.mass);
         m += f.moment;
     }
     let tau = generalized(&t.w_mat, &m);
-    let eta_ddot = t.solve(&(tau - t.c_eta_dot));
+    let eta_ddot = t.solve_t(&(tau - t.c_eta_dot));
     join(&p_dot, &eta_dot, &p_ddot, &eta_ddot)
 }

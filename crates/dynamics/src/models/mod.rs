@@ -34,7 +34,38 @@ use crate::sequence::EulerSequence;
 use crate::vehicle::{Drive, RigidBody};
 
 /// A 12-dimensional state: canonical `q = [p, eta, p_dot, eta_dot]`, or a model's native state.
-pub type State = SVector<f64, 12>;
+/// `T = f64` (the public type); the exact Jacobians ([`crate::jacobian`]) run the same equations
+/// on dual numbers.
+pub type State<T = f64> = SVector<T, 12>;
+
+/// The scalar the reference equations are written over: `f64` (every public entry point), or a
+/// dual number of forward-mode automatic differentiation ([`crate::jacobian`]). The glue shared
+/// with the fast kernels (the mixer, the body torque, the sines and cosines, the stage loop) is
+/// written over the crate's [`Lane`] trait, which the dual implements as a one-lane vector, so
+/// it stays written once. Generic code calls [`Lane::mul_add`] and [`Lane::sin_cos`] by name
+/// (their `f64` versions are the reference's: a product then a sum, the C library's), which
+/// keeps the `f64` instantiation bit-identical to the reference.
+pub(crate) trait Real: nalgebra::RealField + Copy + Lane {}
+impl<T: nalgebra::RealField + Copy + Lane> Real for T {}
+
+/// The equations of a model over any [`Real`] scalar: what [`Model`]'s `f64` methods run, and
+/// what [`crate::jacobian`] differentiates.
+pub(crate) trait Equations: Model {
+    /// [`Model::native_from_q`].
+    fn native_from_q_t<T: Real>(&self, q: &State<T>) -> State<T>;
+    /// [`Model::q_from_native`].
+    fn q_from_native_t<T: Real>(&self, x: &State<T>) -> State<T>;
+    /// [`Model::derivative`].
+    fn derivative_t<T: Real>(&self, x: &State<T>, drive: &Drive<T>) -> State<T>;
+    /// [`Model::q_derivative`].
+    fn q_derivative_t<T: Real>(&self, q: &State<T>, drive: &Drive<T>) -> State<T>;
+}
+
+/// `x` as a constant of the scalar type `T`.
+#[inline(always)]
+pub(crate) fn c<T: Lane>(x: f64) -> T {
+    T::splat(x)
+}
 
 /// Modelling choices shared by the three models.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -169,7 +200,7 @@ pub trait Model: Copy + Send + Sync {
 
 /// Splits a state into its four 3-vectors.
 #[inline(always)]
-pub fn split(x: &State) -> [Vector3<f64>; 4] {
+pub fn split<T: nalgebra::RealField + Copy>(x: &State<T>) -> [Vector3<T>; 4] {
     [
         x.fixed_rows::<3>(0).into(),
         x.fixed_rows::<3>(3).into(),
@@ -180,7 +211,12 @@ pub fn split(x: &State) -> [Vector3<f64>; 4] {
 
 /// Joins four 3-vectors into a state.
 #[inline(always)]
-pub fn join(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>, d: &Vector3<f64>) -> State {
+pub fn join<T: nalgebra::RealField + Copy>(
+    a: &Vector3<T>,
+    b: &Vector3<T>,
+    c: &Vector3<T>,
+    d: &Vector3<T>,
+) -> State<T> {
     let mut x = State::zeros();
     x.fixed_rows_mut::<3>(0).copy_from(a);
     x.fixed_rows_mut::<3>(3).copy_from(b);
@@ -200,9 +236,20 @@ pub fn body_torque(
     omega: &Vector3<f64>,
     drive: &Drive,
 ) -> Vector3<f64> {
+    body_torque_t(body, options, omega, drive)
+}
+
+/// [`body_torque`] over any [`Real`] scalar.
+#[inline(always)]
+pub(crate) fn body_torque_t<T: Real>(
+    body: &RigidBody,
+    options: &ModelOptions,
+    omega: &Vector3<T>,
+    drive: &Drive<T>,
+) -> Vector3<T> {
     let omega = [omega.x, omega.y, omega.z];
     Vector3::from(body_torque_lanes(
-        body.rotor_inertia,
+        c::<T>(body.rotor_inertia),
         options,
         &omega,
         drive,
@@ -235,8 +282,18 @@ pub(crate) fn body_torque_lanes<L: Lane>(
 /// World-frame translational acceleration `p_ddot = (T/m) R e3 - g e3` (paper eqs. 5 and 7).
 #[inline(always)]
 pub fn world_acceleration(body: &RigidBody, r: &Matrix3<f64>, drive: &Drive) -> Vector3<f64> {
-    let mut a: Vector3<f64> = r.column(2) * (drive.thrust / body.mass);
-    a.z -= body.gravity;
+    world_acceleration_t(body, r, drive)
+}
+
+/// [`world_acceleration`] over any [`Real`] scalar.
+#[inline(always)]
+pub(crate) fn world_acceleration_t<T: Real>(
+    body: &RigidBody,
+    r: &Matrix3<T>,
+    drive: &Drive<T>,
+) -> Vector3<T> {
+    let mut a: Vector3<T> = r.column(2) * (drive.thrust / c::<T>(body.mass));
+    a.z -= c::<T>(body.gravity);
     a
 }
 

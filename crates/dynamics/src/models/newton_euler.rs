@@ -13,8 +13,11 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::effects::drag_wrench;
-use crate::models::{body_torque, join, split, Model, ModelKind, ModelOptions, State};
+use crate::effects::drag_wrench_t;
+use crate::lanes::Lane;
+use crate::models::{
+    body_torque_t, c, join, split, Equations, Model, ModelKind, ModelOptions, Real, State,
+};
 use crate::sequence::Trig;
 use crate::vehicle::{Drive, RigidBody};
 
@@ -58,24 +61,40 @@ impl NewtonEuler {
         omega: &Vector3<f64>,
         drive: &Drive,
     ) -> (Vector3<f64>, Vector3<f64>) {
+        self.body_accelerations_t(r, p_dot, v, omega, drive)
+    }
+
+    /// [`NewtonEuler::body_accelerations`] over any real scalar.
+    #[inline(always)]
+    pub(crate) fn body_accelerations_t<T: Real>(
+        &self,
+        r: &Matrix3<T>,
+        p_dot: &Vector3<T>,
+        v: &Vector3<T>,
+        omega: &Vector3<T>,
+        drive: &Drive<T>,
+    ) -> (Vector3<T>, Vector3<T>) {
         let b = &self.body;
+        let mass = c::<T>(b.mass);
         // R^T e3 is the third row of R.
         let r_t_e3 = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-        let mut v_dot = -omega.cross(v) - r_t_e3 * b.gravity;
-        v_dot.z += drive.thrust / b.mass;
-        let mut m = body_torque(b, &self.options, omega, drive);
+        let mut v_dot = -omega.cross(v) - r_t_e3 * c::<T>(b.gravity);
+        v_dot.z += drive.thrust / mass;
+        let mut m = body_torque_t(b, &self.options, omega, drive);
         if !b.drag.is_zero() {
-            let f = drag_wrench(&b.drag, drive, r, p_dot, v, omega);
-            v_dot += (f.body_force + r.tr_mul(&f.world_force)) / b.mass;
+            let f = drag_wrench_t(&b.drag, drive, r, p_dot, v, omega);
+            v_dot += (f.body_force + r.tr_mul(&f.world_force)) / mass;
             m += f.moment;
         }
-        let omega_dot = b.inertia_inv * (m - omega.cross(&(b.inertia * omega)));
+        let (inertia, inertia_inv) = (b.inertia.map(c::<T>), b.inertia_inv.map(c::<T>));
+        let omega_dot = inertia_inv * (m - omega.cross(&(inertia * omega)));
         (v_dot, omega_dot)
     }
 
     #[inline(always)]
-    fn w_inv(w: &Matrix3<f64>) -> Matrix3<f64> {
-        w.try_inverse().unwrap_or_else(|| Matrix3::repeat(f64::NAN))
+    fn w_inv<T: Real>(w: &Matrix3<T>) -> Matrix3<T> {
+        w.try_inverse()
+            .unwrap_or_else(|| Matrix3::repeat(<T as Lane>::splat(f64::NAN)))
     }
 }
 
@@ -92,45 +111,67 @@ impl Model for NewtonEuler {
 
     /// `v = R^T p_dot`, `omega = W eta_dot` (eqs. 6, 9).
     fn native_from_q(&self, q: &State) -> State {
+        self.native_from_q_t(q)
+    }
+
+    /// `p_dot = R v`, `eta_dot = W^-1 omega` (eq. 10).
+    fn q_from_native(&self, x: &State) -> State {
+        self.q_from_native_t(x)
+    }
+
+    #[inline]
+    fn derivative(&self, x: &State, drive: &Drive) -> State {
+        self.derivative_t(x, drive)
+    }
+
+    /// By the chain rule: `p_ddot = R (v_dot + omega x v)`,
+    /// `eta_ddot = W^-1 (omega_dot - W_dot eta_dot)`.
+    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
+        self.q_derivative_t(q, drive)
+    }
+}
+
+impl Equations for NewtonEuler {
+    #[inline(always)]
+    fn native_from_q_t<T: Real>(&self, q: &State<T>) -> State<T> {
         let [p, eta, p_dot, eta_dot] = split(q);
-        let trig = Trig::new(&eta);
+        let trig = Trig::of([eta[0], eta[1], eta[2]]);
         let seq = self.options.sequence;
         let v = seq.rotation_trig(&trig).tr_mul(&p_dot);
         let omega = seq.w_matrix_trig(&trig) * eta_dot;
         join(&p, &eta, &v, &omega)
     }
 
-    /// `p_dot = R v`, `eta_dot = W^-1 omega` (eq. 10).
-    fn q_from_native(&self, x: &State) -> State {
+    #[inline(always)]
+    fn q_from_native_t<T: Real>(&self, x: &State<T>) -> State<T> {
         let [p, eta, v, omega] = split(x);
-        let trig = Trig::new(&eta);
+        let trig = Trig::of([eta[0], eta[1], eta[2]]);
         let seq = self.options.sequence;
         let p_dot = seq.rotation_trig(&trig) * v;
         let eta_dot = Self::w_inv(&seq.w_matrix_trig(&trig)) * omega;
         join(&p, &eta, &p_dot, &eta_dot)
     }
 
-    #[inline]
-    fn derivative(&self, x: &State, drive: &Drive) -> State {
+    #[inline(always)]
+    fn derivative_t<T: Real>(&self, x: &State<T>, drive: &Drive<T>) -> State<T> {
         let [_, eta, v, omega] = split(x);
         let seq = self.options.sequence;
-        let trig = Trig::new(&eta);
+        let trig = Trig::of([eta[0], eta[1], eta[2]]);
         let r = seq.rotation_trig(&trig);
         let p_dot = r * v;
         let eta_dot = Self::w_inv(&seq.w_matrix_trig(&trig)) * omega;
-        let (v_dot, omega_dot) = self.body_accelerations(&r, &p_dot, &v, &omega, drive);
+        let (v_dot, omega_dot) = self.body_accelerations_t(&r, &p_dot, &v, &omega, drive);
         join(&p_dot, &eta_dot, &v_dot, &omega_dot)
     }
 
-    /// By the chain rule: `p_ddot = R (v_dot + omega x v)`,
-    /// `eta_ddot = W^-1 (omega_dot - W_dot eta_dot)`.
-    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
-        let x = self.native_from_q(q);
-        let xd = self.derivative(&x, drive);
+    #[inline(always)]
+    fn q_derivative_t<T: Real>(&self, q: &State<T>, drive: &Drive<T>) -> State<T> {
+        let x = self.native_from_q_t(q);
+        let xd = self.derivative_t(&x, drive);
         let [_, eta, v, omega] = split(&x);
         let [p_dot, eta_dot, v_dot, omega_dot] = split(&xd);
         let seq = self.options.sequence;
-        let trig = Trig::new(&eta);
+        let trig = Trig::of([eta[0], eta[1], eta[2]]);
         let r = seq.rotation_trig(&trig);
         let [d1, d2, _] = seq.w_partials_trig(&trig);
         let w_dot_eta_dot = (d1 * eta_dot) * eta_dot[0] + (d2 * eta_dot) * eta_dot[1];

@@ -41,13 +41,15 @@
 use nalgebra::{Matrix3, SVector, Vector3, Vector4};
 
 use crate::control::euler_angles;
-use crate::models::{join, split, Model, ModelOptions, NewtonEuler, State};
+use crate::lanes::Lane;
+use crate::models::{c, join, split, Equations, ModelOptions, NewtonEuler, Real, State};
 use crate::scheme::Tableau;
 use crate::sequence::Trig;
 use crate::vehicle::{Drive, RigidBody};
 
-/// The native state of [`NewtonEulerQuat`]: `[p, quat (w, x, y, z), v_body, omega_body]`.
-pub type QuatState = SVector<f64, 13>;
+/// The native state of [`NewtonEulerQuat`]: `[p, quat (w, x, y, z), v_body, omega_body]`
+/// (`T = f64` but in [`crate::jacobian`]).
+pub type QuatState<T = f64> = SVector<T, 13>;
 
 /// Distance (rad) from the Euler singularity within which the output angles hold `eta1` at the
 /// previous sample's value (see the [module docs](self)): the extraction of `eta1` and `eta3`
@@ -78,7 +80,7 @@ pub struct NewtonEulerQuat {
 
 /// The Hamilton product `a (x) b` of quaternions `(w, x, y, z)`.
 #[inline(always)]
-fn mul(a: &Vector4<f64>, b: &Vector4<f64>) -> Vector4<f64> {
+fn mul<T: Real>(a: &Vector4<T>, b: &Vector4<T>) -> Vector4<T> {
     Vector4::new(
         a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
         a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
@@ -89,9 +91,9 @@ fn mul(a: &Vector4<f64>, b: &Vector4<f64>) -> Vector4<f64> {
 
 /// The quaternion of the rotation by `t` about coordinate axis `k`.
 #[inline(always)]
-fn axis_quat(k: usize, t: f64) -> Vector4<f64> {
-    let (s, c) = (0.5 * t).sin_cos();
-    let mut out = Vector4::new(c, 0.0, 0.0, 0.0);
+fn axis_quat<T: Real>(k: usize, t: T) -> Vector4<T> {
+    let (s, cos) = Lane::sin_cos(c::<T>(0.5) * t);
+    let mut out = Vector4::new(cos, T::zero(), T::zero(), T::zero());
     out[k + 1] = s;
     out
 }
@@ -99,18 +101,25 @@ fn axis_quat(k: usize, t: f64) -> Vector4<f64> {
 /// `R(quat / |quat|)`, body to world, for any non-zero `quat = (w, x, y, z)`.
 #[inline(always)]
 pub fn rotation(quat: &Vector4<f64>) -> Matrix3<f64> {
+    rotation_t(quat)
+}
+
+/// [`rotation`] over any real scalar.
+#[inline(always)]
+pub(crate) fn rotation_t<T: Real>(quat: &Vector4<T>) -> Matrix3<T> {
     let [w, x, y, z] = [quat[0], quat[1], quat[2], quat[3]];
-    let s = 2.0 / quat.norm_squared();
+    let one = T::one();
+    let s = c::<T>(2.0) / quat.norm_squared();
     Matrix3::new(
-        1.0 - s * (y * y + z * z),
+        one - s * (y * y + z * z),
         s * (x * y - w * z),
         s * (x * z + w * y),
         s * (x * y + w * z),
-        1.0 - s * (x * x + z * z),
+        one - s * (x * x + z * z),
         s * (y * z - w * x),
         s * (x * z - w * y),
         s * (y * z + w * x),
-        1.0 - s * (x * x + y * y),
+        one - s * (x * x + y * y),
     )
 }
 
@@ -128,7 +137,13 @@ impl NewtonEulerQuat {
     /// The native state of canonical `q`: `quat` of `R(eta)`, `v = R^T p_dot`,
     /// `omega = W eta_dot` (eqs. 6, 9).
     pub fn native_from_q(&self, q: &State) -> QuatState {
-        let [p, eta, v, omega] = split(&self.euler().native_from_q(q));
+        self.native_from_q_t(q)
+    }
+
+    /// [`NewtonEulerQuat::native_from_q`] over any real scalar.
+    #[inline(always)]
+    pub(crate) fn native_from_q_t<T: Real>(&self, q: &State<T>) -> QuatState<T> {
+        let [p, eta, v, omega] = split(&self.euler().native_from_q_t(q));
         let [a, b, c] = self.options.sequence.axes();
         let quat = mul(
             &mul(&axis_quat(a, eta[2]), &axis_quat(b, eta[1])),
@@ -180,15 +195,22 @@ impl NewtonEulerQuat {
     /// `omega_dot` are N-E's, the same code).
     #[inline]
     pub fn derivative(&self, x: &QuatState, drive: &Drive) -> QuatState {
-        let quat: Vector4<f64> = x.fixed_rows::<4>(3).into();
-        let v: Vector3<f64> = x.fixed_rows::<3>(7).into();
-        let omega: Vector3<f64> = x.fixed_rows::<3>(10).into();
-        let r = rotation(&quat);
+        self.derivative_t(x, drive)
+    }
+
+    /// [`NewtonEulerQuat::derivative`] over any real scalar.
+    #[inline(always)]
+    pub(crate) fn derivative_t<T: Real>(&self, x: &QuatState<T>, drive: &Drive<T>) -> QuatState<T> {
+        let quat: Vector4<T> = x.fixed_rows::<4>(3).into();
+        let v: Vector3<T> = x.fixed_rows::<3>(7).into();
+        let omega: Vector3<T> = x.fixed_rows::<3>(10).into();
+        let r = rotation_t(&quat);
         let p_dot = r * v;
         let (v_dot, omega_dot) = self
             .euler()
-            .body_accelerations(&r, &p_dot, &v, &omega, drive);
-        let quat_dot = mul(&quat, &Vector4::new(0.0, omega.x, omega.y, omega.z)) * 0.5;
+            .body_accelerations_t(&r, &p_dot, &v, &omega, drive);
+        let quat_dot =
+            mul(&quat, &Vector4::new(T::zero(), omega.x, omega.y, omega.z)) * c::<T>(0.5);
         let mut xd = QuatState::zeros();
         xd.fixed_rows_mut::<3>(0).copy_from(&p_dot);
         xd.fixed_rows_mut::<4>(3).copy_from(&quat_dot);
@@ -200,7 +222,7 @@ impl NewtonEulerQuat {
     /// Time derivative of canonical `q` under `drive`: the same dynamics as N-E, so N-E's
     /// chain rule (NaN in `eta_ddot` exactly at the singularity, where it is undefined).
     pub fn q_derivative(&self, q: &State, drive: &Drive) -> State {
-        self.euler().q_derivative(q, drive)
+        self.euler().q_derivative_t(q, drive)
     }
 
     /// One step of `tab` from `(t, x)` under `drive_at(stage time)`, then the quaternion
@@ -212,9 +234,22 @@ impl NewtonEulerQuat {
         t: f64,
         h: f64,
         x: &QuatState,
-        mut drive_at: impl FnMut(f64) -> Drive,
+        drive_at: impl FnMut(f64) -> Drive,
     ) -> QuatState {
-        let mut next = tab.step(t, h, x, |ts, xs| self.derivative(xs, &drive_at(ts)));
+        self.step_t(tab, t, h, x, drive_at)
+    }
+
+    /// [`NewtonEulerQuat::step`] over any real scalar.
+    #[inline(always)]
+    pub(crate) fn step_t<T: Real>(
+        &self,
+        tab: &Tableau,
+        t: f64,
+        h: f64,
+        x: &QuatState<T>,
+        mut drive_at: impl FnMut(f64) -> Drive<T>,
+    ) -> QuatState<T> {
+        let mut next = tab.step_t(t, h, x, |ts, xs| self.derivative_t(xs, &drive_at(ts)));
         let norm = next.fixed_rows::<4>(3).norm();
         next.fixed_rows_mut::<4>(3).unscale_mut(norm);
         next

@@ -9,7 +9,7 @@
 //! The generalized force conjugate to `eta` is `W^T M` (eq. 15), which makes the model
 //! mathematically identical to Newton-Euler (the paper's proof, eqs. 27-30).
 
-use crate::models::{lagrange, Model, ModelKind, ModelOptions, State};
+use crate::models::{lagrange, Equations, Model, ModelKind, ModelOptions, Real, State};
 use crate::vehicle::{Drive, RigidBody};
 
 /// The revised Euler-Lagrange model.
@@ -40,20 +40,40 @@ impl Model for RevisedEulerLagrange {
     }
 
     fn native_from_q(&self, q: &State) -> State {
-        *q
+        self.native_from_q_t(q)
     }
 
     fn q_from_native(&self, x: &State) -> State {
+        self.q_from_native_t(x)
+    }
+
+    #[inline]
+    fn derivative(&self, x: &State, drive: &Drive) -> State {
+        self.derivative_t(x, drive)
+    }
+
+    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
+        self.q_derivative_t(q, drive)
+    }
+}
+
+impl Equations for RevisedEulerLagrange {
+    fn native_from_q_t<T: Real>(&self, q: &State<T>) -> State<T> {
+        *q
+    }
+
+    fn q_from_native_t<T: Real>(&self, x: &State<T>) -> State<T> {
         *x
     }
 
     /// Generalized torque `tau = W^T (M + M_g)` (eq. 15).
-    #[inline]
-    fn derivative(&self, x: &State, drive: &Drive) -> State {
-        lagrange::derivative(&self.body, &self.options, x, drive, |w, m| w.tr_mul(m))
+    #[inline(always)]
+    fn derivative_t<T: Real>(&self, x: &State<T>, drive: &Drive<T>) -> State<T> {
+        lagrange::derivative_t(&self.body, &self.options, x, drive, |w, m| w.tr_mul(m))
     }
 
-    fn q_derivative(&self, q: &State, drive: &Drive) -> State {
-        self.derivative(q, drive)
+    #[inline(always)]
+    fn q_derivative_t<T: Real>(&self, q: &State<T>, drive: &Drive<T>) -> State<T> {
+        self.derivative_t(q, drive)
     }
 }
