@@ -2,14 +2,520 @@
 //!
 //! The equations are the reference's own (`models/*.rs`, `sequence.rs`, the mixer, the effects,
 //! the stage loop of `scheme.rs`), written once over a real scalar `T` and run here on the dual
-//! numbers `a + b eps`, `eps^2 = 0`, of the `num-dual` crate: seeding the input `j` with
-//! `eps = 1` makes every output carry its exact partial derivative with respect to input `j` in
-//! its `eps` part (no truncation error; rounding only). There is no hand-derived second copy of
-//! the equations, and the value part of every dual evaluation is bit for bit the `f64` result.
+//! numbers `a + b eps`, `eps^2 = 0`, of the `num-dual` crate: seeding input `j` with `eps = 1`
+//! makes every output carry its exact partial derivative with respect to input `j` in its `eps`
+//! part (no truncation error, rounding only). There is no hand-derived second copy of the
+//! equations; the value returned with the Jacobians is the same code on `f64`, bit for bit the
+//! public path's ([`crate::Simulator::derivative_with`], a one-step rollout).
+//!
+//! **Continuous** ([`jacobian`]): `z_dot = f(z, u)` in canonical coordinates, `z = q` (12) with
+//! the ideal motor, `z = [q, u_r]` (`12 + n`) with a first-order motor (`u_r` the rotor speeds,
+//! `u` the command, `u_r_dot = (clamp(u) - u_r) / tau_m`): `A = df/dz`, `B = df/du`, at a
+//! given (constant) wind. For `ne` it is the chain rule of N-E's native equations into `q`
+//! (`p_ddot = R (v_dot + omega x v)`, `eta_ddot = W^-1 (omega_dot - W_dot eta_dot)`), which
+//! `ne-quat` shares (the same dynamics).
+//!
+//! **Discrete** ([`step_jacobian`]): `z_next = F(z, u)`, one step of the simulator's scheme
+//! with the command held, exactly as the reference rollout takes it: `q` to the model's native
+//! coordinates, the tableau's stages, back to `q` (for `ne-quat`: the quaternion step, the
+//! renormalization and the continued Euler angles, whose differential is
+//! `d eta = W(eta)^-1 vee(R^T dR)`, the definition of `W`).
+//!
+//! Both are batched over rayon ([`jacobians`]); each column is one dual evaluation (`12 + n`,
+//! or `12 + 2 n` with motors).
 
+use nalgebra::{DMatrix, DVector, SVector, Vector3};
 use num_dual::Dual64;
+use rayon::prelude::*;
 
+use crate::effects::Motor;
+use crate::error::{Error, Result};
 use crate::lanes::Lane;
+use crate::models::{
+    c, split, Equations, EulerLagrange, ModelKind, ModelOptions, NewtonEuler, NewtonEulerQuat,
+    Real, RevisedEulerLagrange, State,
+};
+use crate::rollout::Simulator;
+use crate::scheme::Tableau;
+use crate::sequence::Trig;
+use crate::vehicle::{Mixer, RigidBody, MAX_MOTOR_ROTORS};
+
+/// Which map to differentiate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Map {
+    /// The continuous dynamics `z_dot = f(z, u)`.
+    Continuous,
+    /// One step of the simulator's scheme, `z_next = F(z, u)`.
+    Step,
+}
+
+/// A linearization at `(z, u)`: the map's value and its two Jacobians.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Linearization {
+    /// `f(z, u)` (continuous) or `F(z, u)` (step), `(nz,)`.
+    pub value: DVector<f64>,
+    /// `A = d value / dz`, `(nz, nz)`.
+    pub a: DMatrix<f64>,
+    /// `B = d value / du`, `(nz, n)`.
+    pub b: DMatrix<f64>,
+}
+
+/// The dimension of `z`: 12, or `12 + n` with a first-order motor.
+pub fn state_dim(sim: &Simulator) -> usize {
+    12 + motor_states(sim)
+}
+
+fn motor_states(sim: &Simulator) -> usize {
+    if sim.vehicle().motor.is_ideal() {
+        0
+    } else {
+        sim.mixer().n_rotors()
+    }
+}
+
+/// The linearization of `map` at one point: canonical `q`, command `u` (rad/s), with a
+/// first-order motor the rotor speeds (default: the command clamped to the motor's bounds;
+/// `None` is required with the ideal motor), and the wind (world frame, m/s; default calm).
+///
+/// ```
+/// use fastrotor_dynamics::jacobian::{linearize, Map};
+/// use fastrotor_dynamics::{SimConfig, Simulator, State, Vehicle};
+/// let veh = Vehicle::paper();
+/// let u = [veh.hover_speed(); 4];
+/// let sim = Simulator::new(veh, SimConfig::default()).unwrap();
+/// let lin = linearize(&sim, Map::Continuous, &State::zeros(), &u, None, None).unwrap();
+/// // At hover: p_dot = velocity, a thrust change accelerates along z only.
+/// assert_eq!(lin.a[(0, 6)], 1.0);
+/// assert!(lin.b[(8, 0)] > 0.0 && lin.b[(6, 0)] == 0.0);
+/// ```
+pub fn linearize(
+    sim: &Simulator,
+    map: Map,
+    q: &State,
+    u: &[f64],
+    rotor_speeds: Option<&[f64]>,
+    wind: Option<[f64; 3]>,
+) -> Result<Linearization> {
+    let nz = state_dim(sim);
+    let n = sim.mixer().n_rotors();
+    let mut a = vec![0.0; nz * nz];
+    let mut b = vec![0.0; nz * n];
+    let mut value = vec![0.0; nz];
+    let wind = wind.map(|w| w.to_vec());
+    jacobians(
+        sim,
+        map,
+        q.as_slice(),
+        u,
+        rotor_speeds,
+        wind.as_deref(),
+        &mut value,
+        &mut a,
+        &mut b,
+    )?;
+    Ok(Linearization {
+        value: DVector::from_vec(value),
+        a: DMatrix::from_row_slice(nz, nz, &a),
+        b: DMatrix::from_row_slice(nz, n, &b),
+    })
+}
+
+/// [`linearize`] of the continuous dynamics: `(A, B)` with `value = f(z, u)`.
+pub fn jacobian(
+    sim: &Simulator,
+    q: &State,
+    u: &[f64],
+    rotor_speeds: Option<&[f64]>,
+    wind: Option<[f64; 3]>,
+) -> Result<Linearization> {
+    linearize(sim, Map::Continuous, q, u, rotor_speeds, wind)
+}
+
+/// [`linearize`] of one step of the simulator's scheme: `(A_d, B_d)` with `value = F(z, u)`.
+pub fn step_jacobian(
+    sim: &Simulator,
+    q: &State,
+    u: &[f64],
+    rotor_speeds: Option<&[f64]>,
+    wind: Option<[f64; 3]>,
+) -> Result<Linearization> {
+    linearize(sim, Map::Step, q, u, rotor_speeds, wind)
+}
+
+/// A batch of linearizations in parallel (rayon), row-major: `q` `(B, 12)`, `u` `(B, n)`,
+/// `rotor_speeds` `(B, n)` (first-order motor only), `wind` `(B, 3)` or one `(3,)` for all;
+/// out `value` `(B, nz)`, `a` `(B, nz, nz)`, `b` `(B, nz, n)`. Every input is checked before
+/// any work (the error names the argument and the element); a point where the map is not
+/// defined (the Euler singularity of the model's coordinates) is an error naming it.
+#[allow(clippy::too_many_arguments)]
+pub fn jacobians(
+    sim: &Simulator,
+    map: Map,
+    q: &[f64],
+    u: &[f64],
+    rotor_speeds: Option<&[f64]>,
+    wind: Option<&[f64]>,
+    value: &mut [f64],
+    a: &mut [f64],
+    b: &mut [f64],
+) -> Result<()> {
+    let plant = Plant::new(sim, map)?;
+    let (n, nz) = (plant.n, plant.nz);
+    if !q.len().is_multiple_of(12) {
+        return Err(Error::shape(
+            "q",
+            "(12,) or (batch, 12)",
+            format!("{} values", q.len()),
+        ));
+    }
+    let batch = q.len() / 12;
+    let shape = |name: &str, got: usize, want: usize, per: &str| {
+        if got == want {
+            Ok(())
+        } else {
+            Err(Error::shape(
+                name,
+                format!("({batch}, {per}) for {batch} states"),
+                format!("{got} values"),
+            ))
+        }
+    };
+    shape("u", u.len(), batch * n, &n.to_string())?;
+    if let Some(i) = q.iter().position(|x| !x.is_finite()) {
+        return Err(Error::invalid(
+            format!("q[{}, {}]", i / 12, i % 12),
+            "a finite state",
+            q[i],
+        ));
+    }
+    crate::input::check_speeds(u, n, "u")?;
+    // The canonical dynamics hold W(eta)^-1 (N-E's chain rule, ne-quat's too) or J_R^-1
+    // (E-L, r-E-L): undefined at the singularity, as for rollouts.
+    let cfg = sim.config();
+    for k in 0..batch {
+        let eta = Vector3::new(q[12 * k + 3], q[12 * k + 4], q[12 * k + 5]);
+        let distance = cfg.options.sequence.singularity_distance(&eta);
+        if distance <= cfg.singularity_tolerance {
+            return Err(Error::invalid(
+                format!("q[{k}, 4]"),
+                format!(
+                    "a middle angle more than singularity_tolerance = {} rad from its singular \
+                     value (the Euler singularity of {}, where W(eta) is singular)",
+                    cfg.singularity_tolerance, cfg.options.sequence
+                ),
+                q[12 * k + 4],
+            ));
+        }
+    }
+    match (rotor_speeds, plant.motor.is_ideal()) {
+        (Some(_), true) => {
+            return Err(Error::invalid(
+                "rotor_speeds",
+                "None for a vehicle without a first-order motor (motor.time_constant = 0)",
+                "rotor speeds",
+            ))
+        }
+        (Some(s), false) => {
+            shape("rotor_speeds", s.len(), batch * n, &n.to_string())?;
+            crate::input::check_speeds(s, n, "rotor_speeds")?;
+        }
+        _ => {}
+    }
+    if let Some(w) = wind {
+        if w.len() != 3 {
+            shape("wind", w.len(), batch * 3, "3")?;
+        }
+        if let Some(i) = w.iter().position(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                format!("wind[{i}]"),
+                "a finite wind (m/s)",
+                w[i],
+            ));
+        }
+    }
+    shape("value", value.len(), batch * nz, &nz.to_string())?;
+    shape("a", a.len(), batch * nz * nz, &format!("{nz}, {nz}"))?;
+    shape("b", b.len(), batch * nz * n, &format!("{nz}, {n}"))?;
+    if batch == 0 {
+        return Ok(());
+    }
+    value
+        .par_chunks_mut(nz)
+        .zip(a.par_chunks_mut(nz * nz))
+        .zip(b.par_chunks_mut(nz * n))
+        .enumerate()
+        .try_for_each(|(k, ((value, a), b))| {
+            let qk = State::from_column_slice(&q[12 * k..12 * k + 12]);
+            let uk = &u[n * k..n * k + n];
+            let speeds: Vec<f64> = match rotor_speeds {
+                _ if plant.motor.is_ideal() => Vec::new(),
+                Some(s) => s[n * k..n * k + n].to_vec(),
+                None => uk.iter().map(|&c| plant.clamp(c)).collect(),
+            };
+            let wk = match wind {
+                None => [0.0; 3],
+                Some(w) if w.len() == 3 => [w[0], w[1], w[2]],
+                Some(w) => [w[3 * k], w[3 * k + 1], w[3 * k + 2]],
+            };
+            plant.linearize(&qk, &speeds, uk, wk, value, a, b);
+            let finite = value.iter().chain(a.iter()).chain(b.iter()).all(|x| x.is_finite());
+            if finite {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    if batch == 1 { "q".to_string() } else { format!("q[{k}]") },
+                    format!(
+                        "a state where the {} dynamics are defined (away from the Euler \
+                         singularity of the sequence, where W(eta) is singular)",
+                        sim.config().model
+                    ),
+                    format!("{:?}", qk.as_slice()),
+                ))
+            }
+        })
+}
+
+/// What one evaluation needs, fixed for a batch.
+struct Plant<'a> {
+    map: Map,
+    model: ModelKind,
+    options: ModelOptions,
+    body: RigidBody,
+    mixer: &'a Mixer,
+    motor: Motor,
+    tableau: &'static Tableau,
+    dt: f64,
+    n: usize,
+    nz: usize,
+}
+
+/// The native state and the motor speeds in one vector, as the reference rollout steps them.
+type Augmented<T> = SVector<T, { 12 + MAX_MOTOR_ROTORS }>;
+
+impl<'a> Plant<'a> {
+    fn new(sim: &'a Simulator, map: Map) -> Result<Self> {
+        let vehicle = sim.vehicle();
+        let cfg = sim.config();
+        let quat = cfg.model == ModelKind::NewtonEulerQuat;
+        if map == Map::Step && quat && (!vehicle.motor.is_ideal() || !vehicle.drag.is_zero()) {
+            return Err(Error::invalid(
+                "model",
+                "'ne', 'el' or 'rel' for the step Jacobian with motors or drag (as rollouts: \
+                 not yet built for ne-quat)",
+                "\"ne-quat\"",
+            ));
+        }
+        Ok(Self {
+            map,
+            model: cfg.model,
+            options: cfg.options,
+            body: vehicle.body()?,
+            mixer: sim.mixer(),
+            motor: vehicle.motor,
+            tableau: cfg.scheme.tableau(),
+            dt: cfg.dt,
+            n: sim.mixer().n_rotors(),
+            nz: state_dim(sim),
+        })
+    }
+
+    fn clamp(&self, command: f64) -> f64 {
+        command.clamp(self.motor.speed_min, self.motor.speed_max)
+    }
+
+    /// Value and Jacobians at one point, one dual evaluation per column, into row-major
+    /// `value` `(nz,)`, `a` `(nz, nz)`, `b` `(nz, n)`.
+    #[allow(clippy::too_many_arguments)]
+    fn linearize(
+        &self,
+        q: &State,
+        speeds: &[f64],
+        u: &[f64],
+        wind: [f64; 3],
+        value: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) {
+        let (n, nz) = (self.n, self.nz);
+        let hint = q.fixed_rows::<3>(3).into_owned();
+        // The value on f64 (the dual's value part may differ in the last bit: num-dual divides
+        // by multiplying with the reciprocal), so that it is the public f64 path's, bit for bit.
+        let out = self.eval(q, speeds, u, wind, &hint);
+        value.copy_from_slice(&out);
+        for j in 0..nz + n {
+            let seed = |i: usize, x: f64| Dual64::new(x, if i == j { 1.0 } else { 0.0 });
+            let qd = State::from_fn(|i, _| seed(i, q[i]));
+            let sd: Vec<Dual64> = (0..nz - 12).map(|i| seed(12 + i, speeds[i])).collect();
+            let ud: Vec<Dual64> = (0..n).map(|i| seed(nz + i, u[i])).collect();
+            let out = self.eval(&qd, &sd, &ud, wind.map(c::<Dual64>), &hint);
+            for (i, o) in out.iter().enumerate() {
+                if j < nz {
+                    a[i * nz + j] = o.eps;
+                } else {
+                    b[i * n + (j - nz)] = o.eps;
+                }
+            }
+        }
+    }
+
+    /// The map at `z = [q, speeds]` under command `u` and the wind, over any real scalar.
+    fn eval<T: Real>(
+        &self,
+        q: &State<T>,
+        speeds: &[T],
+        u: &[T],
+        wind: [T; 3],
+        hint: &Vector3<f64>,
+    ) -> Vec<T> {
+        let body = self.body;
+        let opts = self.options;
+        match (self.map, self.model) {
+            (Map::Continuous, ModelKind::NewtonEuler | ModelKind::NewtonEulerQuat) => {
+                self.continuous(&NewtonEuler::new(body, opts), q, speeds, u, wind)
+            }
+            (Map::Continuous, ModelKind::EulerLagrange) => {
+                self.continuous(&EulerLagrange::new(body, opts), q, speeds, u, wind)
+            }
+            (Map::Continuous, ModelKind::RevisedEulerLagrange) => {
+                self.continuous(&RevisedEulerLagrange::new(body, opts), q, speeds, u, wind)
+            }
+            (Map::Step, ModelKind::NewtonEuler) => {
+                self.step(&NewtonEuler::new(body, opts), q, speeds, u, wind)
+            }
+            (Map::Step, ModelKind::EulerLagrange) => {
+                self.step(&EulerLagrange::new(body, opts), q, speeds, u, wind)
+            }
+            (Map::Step, ModelKind::RevisedEulerLagrange) => {
+                self.step(&RevisedEulerLagrange::new(body, opts), q, speeds, u, wind)
+            }
+            (Map::Step, ModelKind::NewtonEulerQuat) => {
+                self.step_quat(&NewtonEulerQuat::new(body, opts), q, u, wind, hint)
+            }
+        }
+    }
+
+    /// The rotor speeds' rates (first-order motor; empty for the ideal one) and the drive of
+    /// the rotors at `speeds` (the command `u` for the ideal motor), in the wind: the
+    /// reference rollout's (`Run::integrate_effects`).
+    fn drive<T: Real>(
+        &self,
+        speeds: &[T],
+        u: &[T],
+        wind: [T; 3],
+    ) -> (Vec<T>, crate::vehicle::Drive<T>) {
+        let with_rate = self.options.rotor_acceleration;
+        let mut drive;
+        let rates: Vec<T>;
+        if self.motor.is_ideal() {
+            rates = Vec::new();
+            drive = self.mixer.drive_t(|i| u[i], |_| T::zero(), with_rate);
+        } else {
+            rates = (0..self.n)
+                .map(|i| self.motor.speed_rate_t(u[i], speeds[i]))
+                .collect();
+            drive = self
+                .mixer
+                .drive_t(|i| speeds[i], |i| rates[i], with_rate);
+        }
+        drive.wind = wind;
+        (rates, drive)
+    }
+
+    /// `[q_dot, speeds_dot]`.
+    fn continuous<T: Real, M: Equations>(
+        &self,
+        model: &M,
+        q: &State<T>,
+        speeds: &[T],
+        u: &[T],
+        wind: [T; 3],
+    ) -> Vec<T> {
+        let (rates, drive) = self.drive(speeds, u, wind);
+        let mut out = model.q_derivative_t(q, &drive).as_slice().to_vec();
+        out.extend(rates);
+        out
+    }
+
+    /// `[q_next, speeds_next]` after one step of the tableau (the reference rollout's step).
+    fn step<T: Real, M: Equations>(
+        &self,
+        model: &M,
+        q: &State<T>,
+        speeds: &[T],
+        u: &[T],
+        wind: [T; 3],
+    ) -> Vec<T> {
+        let m = speeds.len();
+        let mut z = Augmented::<T>::zeros();
+        z.fixed_rows_mut::<12>(0).copy_from(&model.native_from_q_t(q));
+        for i in 0..m {
+            z[12 + i] = speeds[i];
+        }
+        let z = self.tableau.step_t(0.0, self.dt, &z, |_, zs| {
+            let x: State<T> = zs.fixed_rows::<12>(0).into_owned();
+            let s: Vec<T> = (0..m).map(|i| zs[12 + i]).collect();
+            let (rates, drive) = self.drive(&s, u, wind);
+            let mut zd = Augmented::<T>::zeros();
+            zd.fixed_rows_mut::<12>(0)
+                .copy_from(&model.derivative_t(&x, &drive));
+            for (i, r) in rates.into_iter().enumerate() {
+                zd[12 + i] = r;
+            }
+            zd
+        });
+        let x: State<T> = z.fixed_rows::<12>(0).into_owned();
+        let mut out = model.q_from_native_t(&x).as_slice().to_vec();
+        out.extend((0..m).map(|i| z[12 + i]));
+        out
+    }
+
+    /// `q_next` of the quaternion model (ideal motor, no drag): the step with the quaternion
+    /// renormalized, then canonical `q` with the angles continued from `hint` (the reference's
+    /// values), their differential `d eta = W(eta)^-1 vee(R^T dR)` and `p_dot = R v`,
+    /// `eta_dot = W(eta)^-1 omega` on the dual numbers.
+    fn step_quat<T: Real>(
+        &self,
+        model: &NewtonEulerQuat,
+        q: &State<T>,
+        u: &[T],
+        wind: [T; 3],
+        hint: &Vector3<f64>,
+    ) -> Vec<T> {
+        let x0 = model.native_from_q_t(q);
+        let (_, drive) = self.drive(&[], u, wind);
+        let x = model.step_t(self.tableau, 0.0, self.dt, &x0, |_| drive);
+        let value = |t: T| t.to_array()[0];
+        let q_re = model.q_from_native(&x.map(value), hint);
+        let [p, _, v, omega] = {
+            let xs: State<T> = State::from_fn(|i, _| match i {
+                0..3 => x[i],
+                3..6 => T::zero(),
+                _ => x[i + 1],
+            });
+            split(&xs)
+        };
+        let quat = x.fixed_rows::<4>(3).into_owned();
+        let r = crate::models::newton_euler_quat::rotation_t(&quat);
+        let r_re = r.map(|t| c::<T>(value(t)));
+        let s = r_re.tr_mul(&(r - r_re));
+        let half = c::<T>(0.5);
+        let d_theta = Vector3::new(
+            (s[(2, 1)] - s[(1, 2)]) * half,
+            (s[(0, 2)] - s[(2, 0)]) * half,
+            (s[(1, 0)] - s[(0, 1)]) * half,
+        );
+        let seq = self.options.sequence;
+        let eta_re: Vector3<T> = q_re.fixed_rows::<3>(3).map(c::<T>);
+        let w_re = seq.w_matrix_trig(&Trig::of([eta_re[0], eta_re[1], eta_re[2]]));
+        let eta = eta_re + NewtonEuler::w_inv(&w_re) * d_theta;
+        let w = seq.w_matrix_trig(&Trig::of([eta[0], eta[1], eta[2]]));
+        let eta_dot = NewtonEuler::w_inv(&w) * omega;
+        let p_dot: Vector3<T> = r * v;
+        crate::models::join(&p, &eta, &p_dot, &eta_dot)
+            .as_slice()
+            .to_vec()
+    }
+}
 
 /// The dual number as a vector of one lane, so that the glue written over [`Lane`] (the mixer,
 /// the body torque, the sines and cosines, the stage loop) runs on it unchanged. Only the

@@ -92,7 +92,7 @@ impl NewtonEuler {
     }
 
     #[inline(always)]
-    fn w_inv<T: Real>(w: &Matrix3<T>) -> Matrix3<T> {
+    pub(crate) fn w_inv<T: Real>(w: &Matrix3<T>) -> Matrix3<T> {
         w.try_inverse()
             .unwrap_or_else(|| Matrix3::repeat(<T as Lane>::splat(f64::NAN)))
     }
