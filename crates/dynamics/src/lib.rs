@@ -43,6 +43,7 @@ pub mod rollout;
 pub mod scheme;
 pub mod sequence;
 pub mod stepper;
+pub mod trim;
 pub mod vehicle;
 
 pub use nalgebra;

@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const DRAG: Drag = Drag {
-    linear: [0.05, 0.06, 0.08],
+    linear: [0.05, 0.05, 0.08],
     parasitic: [0.02, 0.02, 0.03],
     rotor: [2e-5, 1e-5],
 };
@@ -353,5 +353,103 @@ fn step_jacobian_is_the_product_rule_through_the_tableau() {
                 assert_close(&lin.b, &b_d, 1e-12, &what);
             }
         }
+    }
+}
+
+mod trim {
+    use super::*;
+    use fastrotor_dynamics::trim::trim;
+    use fastrotor_dynamics::Rotor;
+
+    /// Flies `steps` steps held at the trim and returns the final state.
+    fn fly(s: &Simulator, q: &State, u: &[f64], steps: usize) -> State {
+        let cmd: Vec<f64> = (0..steps).flat_map(|_| u.to_vec()).collect();
+        let input = HeldSpeeds::new(&cmd, u.len()).unwrap();
+        let extras = Extras {
+            rotor_speeds0: (!s.vehicle().motor.is_ideal()).then_some(u),
+            wind: Wind::Calm,
+        };
+        let out = if s.has_effects(&extras) {
+            s.rollout_with(q, &input, steps, &extras).unwrap().0
+        } else {
+            s.rollout(q, &input, steps).unwrap()
+        };
+        State::from_column_slice(&out[12 * steps..12 * steps + 12])
+    }
+
+    #[test]
+    fn hover_climb_and_turn_are_steady() {
+        for model in ModelKind::EVERY {
+            for (layout_name, effects) in [("quad_plus", false), ("quad_x", true), ("hexa_x", true)] {
+                let v = vehicle(layout_name, effects);
+                let s = sim(&v, model, EulerSequence::Zyx, Scheme::Ode4);
+                for (velocity, yaw_rate) in [([0.0; 3], 0.0), ([0.0, 0.0, 2.0], 0.0), ([3.0, 1.0, 0.5], 0.0), ([4.0, 0.0, 0.0], 0.5)] {
+                    let what = format!("{model} {layout_name} {velocity:?} {yaw_rate}");
+                    let t = trim(&s, velocity, yaw_rate, [0.0; 3]).unwrap_or_else(|e| panic!("{what}: {e}"));
+                    assert!(t.residual <= 1e-10, "{what}");
+                    // The trim's own equations: p_ddot = r e3 x v, eta_ddot = 0.
+                    let lin = jacobian(&s, &t.q, &t.rotor_speeds, (!v.motor.is_ideal()).then_some(&t.rotor_speeds[..]), None).unwrap();
+                    let expect = [-yaw_rate * velocity[1], yaw_rate * velocity[0], 0.0];
+                    for i in 0..3 {
+                        assert!((lin.value[6 + i] - expect[i]).abs() < 1e-9, "{what}: {}", lin.value);
+                        assert!(lin.value[9 + i].abs() < 1e-9, "{what}: {}", lin.value);
+                    }
+                    if model == ModelKind::NewtonEulerQuat && effects {
+                        continue; // its effects rollouts are not built
+                    }
+                    // Flown for 2 s: the speed, the tilt and the yaw rate stay (to integration error).
+                    let end = fly(&s, &t.q, &t.rotor_speeds, 200);
+                    let speed = |q: &State| q.fixed_rows::<3>(6).norm();
+                    assert!((speed(&end) - speed(&t.q)).abs() < 1e-6, "{what}: {end}");
+                    assert!((end[3] - t.q[3]).abs() < 1e-6 && (end[4] - t.q[4]).abs() < 1e-6, "{what}: {end}");
+                    assert!((end[11] - yaw_rate).abs() < 1e-6, "{what}: {end}");
+                    if velocity == [0.0; 3] {
+                        assert!(end.fixed_rows::<3>(0).norm() < 1e-6, "{what}: {end}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn drag_tilts_into_the_flight_and_costs_thrust() {
+        let v = vehicle("quad_x", true);
+        let s = sim(&v, ModelKind::RevisedEulerLagrange, EulerSequence::Zyx, Scheme::Ode3);
+        let hover = trim(&s, [0.0; 3], 0.0, [0.0; 3]).unwrap();
+        let fast = trim(&s, [5.0, 0.0, 0.0], 0.0, [0.0; 3]).unwrap();
+        // Forward flight against drag: nose down (positive pitch for zyx about body y tilts
+        // the thrust forward), more thrust.
+        assert!(fast.q[4] > 0.01, "{}", fast.q);
+        let thrust = |u: &[f64]| u.iter().map(|x| x * x).sum::<f64>();
+        assert!(thrust(&fast.rotor_speeds) > thrust(&hover.rotor_speeds));
+    }
+
+    #[test]
+    fn impossible_conditions_are_clear_errors() {
+        let v = vehicle("quad_x", true);
+        let s = sim(&v, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3);
+        // Climbing at 200 m/s against the drag needs more than the motors' 900 rad/s.
+        let e = trim(&s, [0.0, 0.0, 200.0], 0.0, [0.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("velocity") && e.contains("900"), "{e}");
+        let e = trim(&s, [f64::NAN, 0.0, 0.0], 0.0, [0.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("velocity[0]"), "{e}");
+        let mut skew = v.clone();
+        skew.drag.linear = [0.05, 0.06, 0.08];
+        let e = trim(&sim(&skew, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3), [1.0, 0.0, 0.0], 0.3, [0.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("heading"), "{e}");
+        let xyz = sim(&v, ModelKind::NewtonEuler, EulerSequence::Xyz, Scheme::Ode3);
+        let e = trim(&xyz, [1.0, 0.0, 0.0], 0.3, [0.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("yaw_rate"), "{e}");
+        // Rotors on one line: no moment about that line, a singular allocation.
+        let mut line = Vehicle::paper();
+        line.rotors = (0..4)
+            .map(|i| Rotor {
+                position: Vector3::new(-0.3 + 0.2 * i as f64, 0.0, 0.0),
+                spin: if i % 2 == 0 { 1.0 } else { -1.0 },
+            })
+            .collect();
+        let s = sim(&line, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3);
+        let e = trim(&s, [0.0; 3], 0.0, [0.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("allocation") && e.contains("rank 3"), "{e}");
     }
 }

@@ -200,6 +200,13 @@ impl PySimulator {
     }
 }
 
+impl PySimulator {
+    /// The core simulator (for the other concepts' files: `jacobian.rs`).
+    pub(crate) fn core(&self) -> &Simulator {
+        &self.inner
+    }
+}
+
 #[pymethods]
 impl PySimulator {
     #[new]
