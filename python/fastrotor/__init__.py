@@ -20,7 +20,7 @@ from .control import ClosedLoop, Gains, Helix
 from .errors import IntegrationError, SingularityError
 from .kinematics import SEQUENCES, coriolis, rotation_matrix, singularity_distance, w_matrix, w_partials
 from .metrics import BLOCKS, block_rmse, rmse
-from .simulator import ALL_MODELS, KERNELS, MODELS, ORDERS, SCHEMES, Simulator, Sinusoid, VehicleBatch
+from .simulator import ALL_MODELS, KERNELS, MODELS, ORDERS, SCHEMES, Simulator, Sinusoid, Trim, VehicleBatch, trim
 from .stepper import Stepper
 from .vehicle import LAYOUTS, PRESETS, Drag, Motor, Rotor, Vehicle, layout
 
@@ -46,6 +46,7 @@ __all__ = [
     "Simulator",
     "Stepper",
     "Sinusoid",
+    "Trim",
     "Vehicle",
     "VehicleBatch",
     "block_rmse",
@@ -57,6 +58,7 @@ __all__ = [
     "rotation_matrix",
     "singularity_distance",
     "sweep",
+    "trim",
     "w_matrix",
     "w_partials",
 ]

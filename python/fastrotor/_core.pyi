@@ -351,6 +351,20 @@ class Simulator:
     ) -> tuple[_F, _F | None]: ...
     def stepper(self, q0: _F, vehicles: _VehicleBatchLike | None = None) -> Stepper: ...
 
+# -- linearization and trim (jacobian.rs) ---------------------------------------------------------
+
+def linearize(
+    sim: Simulator,
+    map: str,
+    q: _F,
+    u: _F,
+    rotor_speeds: _F | None = None,
+    wind: _F | None = None,
+) -> tuple[_F, _F, _F]: ...
+def trim(
+    sim: Simulator, velocity: Sequence[float], yaw_rate: float, wind: Sequence[float]
+) -> tuple[_F, _F, int, float]: ...
+
 # -- the stepper (stepper.rs) --------------------------------------------------------------------
 
 @final

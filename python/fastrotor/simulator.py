@@ -723,3 +723,102 @@ class Simulator:
         if motor:
             return q_dot, np.asarray(rates).reshape(lead + (n,))
         return q_dot
+
+    # ---- linearization (docs/design.md section 8) -------------------------------------------
+
+    def jacobian(self, q: Any, u: Any, rotor_speeds: Any = None, wind: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """The exact Jacobians ``(A, B)`` of the continuous dynamics ``z_dot = f(z, u)`` in
+        canonical coordinates at ``q`` (..., 12) and rotor commands ``u`` (..., n_rotors),
+        by forward-mode automatic differentiation through the same Rust model code (dual
+        numbers; no finite differences, no hand-derived copy).
+
+        ``z = q`` (A (..., 12, 12), B (..., 12, n)) with the ideal motor; with a first-order
+        motor the rotor speeds join the state, ``z = [q, rotor_speeds]`` (A (..., 12 + n,
+        12 + n), B (..., 12 + n, n) with respect to the command), the rotors turning at
+        ``rotor_speeds`` (default: the command clamped to the motor's bounds). ``wind``
+        (3,) or (..., 3), m/s in the world frame, is held as given. The leading axes batch
+        (rayon, GIL released)."""
+        return self._linearize("continuous", q, u, rotor_speeds, wind)
+
+    def step_jacobian(
+        self, q: Any, u: Any, rotor_speeds: Any = None, wind: Any = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The exact Jacobians ``(A_d, B_d)`` of one step of this simulator's scheme,
+        ``z_next = F(z, u)`` with the command held over the step (the rollouts' step: the
+        model's native coordinates, the scheme's stages, back to ``q``); shapes and arguments
+        as :meth:`jacobian`."""
+        return self._linearize("step", q, u, rotor_speeds, wind)
+
+    def _linearize(self, kind: str, q: Any, u: Any, rotor_speeds: Any, wind: Any) -> tuple[np.ndarray, np.ndarray]:
+        x = _checks.floats("q", q)
+        if x.ndim == 0 or x.shape[-1] != 12:
+            raise _checks.shape_error("q", "(..., 12)", x)
+        lead = x.shape[:-1]
+        n = self.vehicle.n_rotors
+
+        def rows(name: str, value: Any, width: int) -> np.ndarray | None:
+            if value is None:
+                return None
+            arr = _checks.floats(name, value)
+            try:
+                return np.ascontiguousarray(np.broadcast_to(arr, lead + (width,)).reshape(-1, width))
+            except ValueError:
+                raise _checks.shape_error(name, f"{lead + (width,)} (broadcastable to q's leading axes)", arr) from None
+
+        commands = rows("u", u, n)
+        if commands is None:
+            raise TypeError("u must be an array of rotor commands (..., n_rotors), got None")
+        _, a, b = self._core_linearize(kind, x, commands, rows("rotor_speeds", rotor_speeds, n), rows("wind", wind, 3))
+        nz = a.shape[-1]
+        return a.reshape(lead + (nz, nz)), b.reshape(lead + (nz, n))
+
+    def _core_linearize(
+        self, kind: str, x: np.ndarray, u: np.ndarray, speeds: np.ndarray | None, wind: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _core.linearize(self._core, kind, np.ascontiguousarray(x.reshape(-1, 12)), u, speeds, wind)
+
+
+@dataclass(frozen=True)
+class Trim:
+    """A steady flight condition (:func:`trim`)."""
+
+    #: Canonical ``q = [0, eta, velocity, eta_dot]`` (12,).
+    q: np.ndarray
+    #: The rotor speeds, which are also the commands, rad/s (n,).
+    rotor_speeds: np.ndarray
+    #: Newton iterations taken.
+    iterations: int
+    #: ``max |residual|`` of ``p_ddot`` and ``eta_ddot`` at the solution.
+    residual: float
+    #: The simulator the condition was trimmed for (its model, sequence, vehicle).
+    simulator: Simulator
+
+
+def trim(
+    vehicle: Vehicle,
+    velocity: Any = (0.0, 0.0, 0.0),
+    yaw_rate: float = 0.0,
+    model: str = "rel",
+    *,
+    wind: Any = (0.0, 0.0, 0.0),
+    **simulator: Any,
+) -> Trim:
+    """The attitude and rotor speeds of steady flight at the world ``velocity`` (m/s, heading
+    0) turning at ``yaw_rate`` (rad/s) about the world vertical, for ``model`` (and any other
+    :class:`Simulator` argument: ``sequence``, ``gyroscopic``, ...): hover, a steady climb
+    or descent, forward flight against the drag, a level turn. Solved in Rust by Newton's
+    method on the exact Jacobian (docs/design.md section 8).
+
+    Raises ValueError naming the argument when no trim exists (a velocity the rotors cannot
+    sustain against the drag or within the motor's speed limits, a turn with a sequence whose
+    first axis is not z), or when the allocation matrix is singular."""
+    sim = Simulator(vehicle, model=model, **simulator)
+    v = _checks.floats("velocity", velocity)
+    if v.shape != (3,):
+        raise _checks.shape_error("velocity", "(3,)", v)
+    w = _checks.floats("wind", wind)
+    if w.shape != (3,):
+        raise _checks.shape_error("wind", "(3,)", w)
+    rate = _checks.real("yaw_rate", yaw_rate)
+    q, speeds, iterations, residual = _core.trim(sim._core, v.tolist(), rate, w.tolist())
+    return Trim(np.asarray(q), np.asarray(speeds), int(iterations), float(residual), sim)

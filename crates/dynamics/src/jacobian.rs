@@ -258,12 +258,20 @@ pub fn jacobians(
                 Some(w) => [w[3 * k], w[3 * k + 1], w[3 * k + 2]],
             };
             plant.linearize(&qk, &speeds, uk, wk, value, a, b);
-            let finite = value.iter().chain(a.iter()).chain(b.iter()).all(|x| x.is_finite());
+            let finite = value
+                .iter()
+                .chain(a.iter())
+                .chain(b.iter())
+                .all(|x| x.is_finite());
             if finite {
                 Ok(())
             } else {
                 Err(Error::invalid(
-                    if batch == 1 { "q".to_string() } else { format!("q[{k}]") },
+                    if batch == 1 {
+                        "q".to_string()
+                    } else {
+                        format!("q[{k}]")
+                    },
                     format!(
                         "a state where the {} dynamics are defined (away from the Euler \
                          singularity of the sequence, where W(eta) is singular)",
@@ -413,9 +421,7 @@ impl<'a> Plant<'a> {
             rates = (0..self.n)
                 .map(|i| self.motor.speed_rate_t(u[i], speeds[i]))
                 .collect();
-            drive = self
-                .mixer
-                .drive_t(|i| speeds[i], |i| rates[i], with_rate);
+            drive = self.mixer.drive_t(|i| speeds[i], |i| rates[i], with_rate);
         }
         drive.wind = wind;
         (rates, drive)
@@ -447,7 +453,8 @@ impl<'a> Plant<'a> {
     ) -> Vec<T> {
         let m = speeds.len();
         let mut z = Augmented::<T>::zeros();
-        z.fixed_rows_mut::<12>(0).copy_from(&model.native_from_q_t(q));
+        z.fixed_rows_mut::<12>(0)
+            .copy_from(&model.native_from_q_t(q));
         for i in 0..m {
             z[12 + i] = speeds[i];
         }
@@ -562,7 +569,11 @@ impl Lane for Dual64 {
         let q = shifted.re.to_bits();
         let (sin, cos) = if q & 1 == 0 { (s, c) } else { (c, s) };
         let sin = if q & 2 != 0 { -sin } else { sin };
-        let cos = if q.wrapping_add(1) & 2 != 0 { -cos } else { cos };
+        let cos = if q.wrapping_add(1) & 2 != 0 {
+            -cos
+        } else {
+            cos
+        };
         (sin, cos)
     }
     /// `(sin x, cos x)` with their derivatives `(cos x, -sin x) x'` (values: the C library's).

@@ -70,7 +70,11 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
         }
     }
     if !yaw_rate.is_finite() {
-        return Err(Error::invalid("yaw_rate", "a finite number (rad/s)", yaw_rate));
+        return Err(Error::invalid(
+            "yaw_rate",
+            "a finite number (rad/s)",
+            yaw_rate,
+        ));
     }
     if yaw_rate != 0.0 && seq.axes()[0] != 2 {
         return Err(Error::invalid(
@@ -142,7 +146,10 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
         j.columns_mut(3, n).copy_from(&du);
         Ok((r, j))
     };
-    let mut x = DVector::from_fn(3 + n, |i, _| if i < 3 { 0.0 } else { vehicle.hover_speed() });
+    let mut x = DVector::from_fn(
+        3 + n,
+        |i, _| if i < 3 { 0.0 } else { vehicle.hover_speed() },
+    );
     if seq.is_proper() {
         // Level flight is singular for proper Euler angles (eta2 = 0): start a little off it.
         x[1] = 0.1;
@@ -164,7 +171,10 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
         if size <= TOLERANCE {
             let speeds = x.as_slice()[3..].to_vec();
             if let Some(i) = speeds.iter().position(|&u| u < 0.0) {
-                return Err(no_trim(format!("rotor {i} would turn backwards, at {} rad/s", speeds[i])));
+                return Err(no_trim(format!(
+                    "rotor {i} would turn backwards, at {} rad/s",
+                    speeds[i]
+                )));
             }
             if with_motor {
                 if let Some(i) = speeds

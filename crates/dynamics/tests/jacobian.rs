@@ -149,8 +149,18 @@ fn ab(lin_a: &DMatrix<f64>, lin_b: &DMatrix<f64>) -> DMatrix<f64> {
 fn jacobians_match_central_differences_everywhere() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let mut worst: f64 = 0.0;
-    let seqs = [EulerSequence::Zyx, EulerSequence::Xzy, EulerSequence::Zxz, EulerSequence::Yxy];
-    for (layout_name, effects) in [("quad_plus", false), ("quad_x", true), ("hexa_x", true), ("octo_x", false)] {
+    let seqs = [
+        EulerSequence::Zyx,
+        EulerSequence::Xzy,
+        EulerSequence::Zxz,
+        EulerSequence::Yxy,
+    ];
+    for (layout_name, effects) in [
+        ("quad_plus", false),
+        ("quad_x", true),
+        ("hexa_x", true),
+        ("octo_x", false),
+    ] {
         let v = vehicle(layout_name, effects);
         let n = v.rotors.len();
         let hover = (v.mass * v.gravity / (n as f64 * v.k_thrust)).sqrt();
@@ -172,11 +182,16 @@ fn jacobians_match_central_differences_everywhere() {
                         assert!(step_jacobian(&s, &q, &u, Some(&speeds), Some(wind)).is_err());
                         continue;
                     }
-                    let lin = linearize(&s, map, &q, &u, effects.then_some(&speeds[..]), Some(wind)).unwrap();
+                    let lin =
+                        linearize(&s, map, &q, &u, effects.then_some(&speeds[..]), Some(wind))
+                            .unwrap();
                     assert_eq!(lin.a.shape(), (state_dim(&s), state_dim(&s)));
                     // The value is the public f64 path's, bit for bit.
                     let value = f64_map(&s, map, &z, &u, wind);
-                    assert_eq!(lin.value, value, "{model} {seq} {layout_name} {map:?}: value");
+                    assert_eq!(
+                        lin.value, value,
+                        "{model} {seq} {layout_name} {map:?}: value"
+                    );
                     let fd = differences(&s, map, &z, &u, wind);
                     let what = format!("{model} {seq} {layout_name} {scheme} {map:?}");
                     let got = ab(&lin.a, &lin.b);
@@ -197,22 +212,47 @@ fn jacobians_match_central_differences_everywhere() {
 #[test]
 fn batched_equals_one_by_one() {
     let v = vehicle("quad_x", true);
-    let s = sim(&v, ModelKind::RevisedEulerLagrange, EulerSequence::Zyx, Scheme::Ode4);
+    let s = sim(
+        &v,
+        ModelKind::RevisedEulerLagrange,
+        EulerSequence::Zyx,
+        Scheme::Ode4,
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let batch = 7;
     let nz = state_dim(&s);
-    let qs: Vec<f64> = (0..batch).flat_map(|_| random_state(&mut rng, EulerSequence::Zyx).as_slice().to_vec()).collect();
-    let us: Vec<f64> = (0..batch * 4).map(|_| rng.random_range(400.0..550.0)).collect();
-    let ws: Vec<f64> = (0..batch * 3).map(|_| rng.random_range(-2.0..2.0)).collect();
+    let qs: Vec<f64> = (0..batch)
+        .flat_map(|_| {
+            random_state(&mut rng, EulerSequence::Zyx)
+                .as_slice()
+                .to_vec()
+        })
+        .collect();
+    let us: Vec<f64> = (0..batch * 4)
+        .map(|_| rng.random_range(400.0..550.0))
+        .collect();
+    let ws: Vec<f64> = (0..batch * 3)
+        .map(|_| rng.random_range(-2.0..2.0))
+        .collect();
     for map in [Map::Continuous, Map::Step] {
-        let (mut val, mut a, mut b) = (vec![0.0; batch * nz], vec![0.0; batch * nz * nz], vec![0.0; batch * nz * 4]);
+        let (mut val, mut a, mut b) = (
+            vec![0.0; batch * nz],
+            vec![0.0; batch * nz * nz],
+            vec![0.0; batch * nz * 4],
+        );
         jacobians(&s, map, &qs, &us, None, Some(&ws), &mut val, &mut a, &mut b).unwrap();
         for k in 0..batch {
             let q = State::from_column_slice(&qs[12 * k..12 * k + 12]);
             let w = [ws[3 * k], ws[3 * k + 1], ws[3 * k + 2]];
             let one = linearize(&s, map, &q, &us[4 * k..4 * k + 4], None, Some(w)).unwrap();
-            assert_eq!(one.a, DMatrix::from_row_slice(nz, nz, &a[k * nz * nz..(k + 1) * nz * nz]));
-            assert_eq!(one.b, DMatrix::from_row_slice(nz, 4, &b[k * nz * 4..(k + 1) * nz * 4]));
+            assert_eq!(
+                one.a,
+                DMatrix::from_row_slice(nz, nz, &a[k * nz * nz..(k + 1) * nz * nz])
+            );
+            assert_eq!(
+                one.b,
+                DMatrix::from_row_slice(nz, 4, &b[k * nz * 4..(k + 1) * nz * 4])
+            );
         }
     }
 }
@@ -226,7 +266,14 @@ fn bad_input_is_named() {
     assert!(msg(jacobian(&s, &q, &[470.0; 3], None, None)).contains("u"));
     assert!(msg(jacobian(&s, &q, &[470.0, -1.0, 470.0, 470.0], None, None)).contains("u[0, 1]"));
     assert!(msg(jacobian(&s, &q, &[470.0; 4], Some(&[470.0; 4]), None)).contains("rotor_speeds"));
-    assert!(msg(jacobian(&s, &q, &[470.0; 4], None, Some([f64::NAN, 0.0, 0.0]))).contains("wind[0]"));
+    assert!(msg(jacobian(
+        &s,
+        &q,
+        &[470.0; 4],
+        None,
+        Some([f64::NAN, 0.0, 0.0])
+    ))
+    .contains("wind[0]"));
     let mut bad = q;
     bad[7] = f64::INFINITY;
     assert!(msg(jacobian(&s, &bad, &[470.0; 4], None, None)).contains("q[0, 7]"));
@@ -254,10 +301,21 @@ fn el_and_rel_coincide_at_hover_and_part_as_j_r_inverse_i_minus_w_t() {
     let rel = sim(&v, ModelKind::RevisedEulerLagrange, seq, Scheme::Ode3);
     let u = [u0 * 1.01, u0 * 0.98, u0 * 1.02, u0 * 0.99];
     // At hover (eta = 0, W = I) the two linearizations are the same.
-    let (a, b) = (jacobian(&el, &State::zeros(), &[u0; 4], None, None).unwrap(), jacobian(&rel, &State::zeros(), &[u0; 4], None, None).unwrap());
+    let (a, b) = (
+        jacobian(&el, &State::zeros(), &[u0; 4], None, None).unwrap(),
+        jacobian(&rel, &State::zeros(), &[u0; 4], None, None).unwrap(),
+    );
     // (to rounding: 1e-14 of the largest entry)
-    assert!((&a.a - &b.a).amax() <= 1e-14 * a.a.amax(), "{}", &a.a - &b.a);
-    assert!((&a.b - &b.b).amax() <= 1e-14 * a.b.amax(), "{}", &a.b - &b.b);
+    assert!(
+        (&a.a - &b.a).amax() <= 1e-14 * a.a.amax(),
+        "{}",
+        &a.a - &b.a
+    );
+    assert!(
+        (&a.b - &b.b).amax() <= 1e-14 * a.b.amax(),
+        "{}",
+        &a.b - &b.b
+    );
     // Tilted: B_el - B_rel = J_R^-1 (I - W^T) dM/du on the eta_ddot rows, where dM/du is the
     // mixer's 2 u_i (k r_y, -k r_x, -b s_i); the difference grows with the tilt.
     let alloc = el.mixer().matrix();
@@ -266,7 +324,10 @@ fn el_and_rel_coincide_at_hover_and_part_as_j_r_inverse_i_minus_w_t() {
         let mut q = State::zeros();
         q[3] = tilt;
         q[4] = -0.5 * tilt;
-        let (le, lr) = (jacobian(&el, &q, &u, None, None).unwrap(), jacobian(&rel, &q, &u, None, None).unwrap());
+        let (le, lr) = (
+            jacobian(&el, &q, &u, None, None).unwrap(),
+            jacobian(&rel, &q, &u, None, None).unwrap(),
+        );
         let d_b = &le.b - &lr.b;
         let eta = Vector3::new(q[3], q[4], q[5]);
         let map = el_minus_rel_map(seq, &body.inertia, &eta);
@@ -275,13 +336,20 @@ fn el_and_rel_coincide_at_hover_and_part_as_j_r_inverse_i_minus_w_t() {
             let predicted = map * dm;
             for r in 0..3 {
                 let got = d_b[(9 + r, i)];
-                assert!((got - predicted[r]).abs() <= 1e-9 * (1.0 + predicted.amax()), "tilt {tilt}: rotor {i} row {r}: {got} vs {}", predicted[r]);
+                assert!(
+                    (got - predicted[r]).abs() <= 1e-9 * (1.0 + predicted.amax()),
+                    "tilt {tilt}: rotor {i} row {r}: {got} vs {}",
+                    predicted[r]
+                );
             }
         }
         // The other rows do not depend on the torque model.
         assert_eq!(d_b.rows(0, 9).amax(), 0.0);
         let size = d_b.amax();
-        assert!(tilt == 0.0 && size == 0.0 || size > previous, "tilt {tilt}: {size} after {previous}");
+        assert!(
+            tilt == 0.0 && size == 0.0 || size > previous,
+            "tilt {tilt}: {size} after {previous}"
+        );
         previous = size;
         // And A's eta_ddot rows differ by J_R^-1 (I - W^T) dM/dq = 0 in the velocity columns
         // at eta_dot = 0 with the gyroscopic torque off? No: with it on, dM/d eta_dot =
@@ -294,7 +362,10 @@ fn el_and_rel_coincide_at_hover_and_part_as_j_r_inverse_i_minus_w_t() {
         let dmg_domega = Matrix3::new(0.0, -jr, 0.0, jr, 0.0, 0.0, 0.0, 0.0, 0.0);
         let predicted = map * dmg_domega * w;
         let got = (&le.a - &lr.a).fixed_view::<3, 3>(9, 9).into_owned();
-        assert!((got - predicted).amax() <= 1e-9 * (1.0 + predicted.amax()), "tilt {tilt}: {got} vs {predicted}");
+        assert!(
+            (got - predicted).amax() <= 1e-9 * (1.0 + predicted.amax()),
+            "tilt {tilt}: {got} vs {predicted}"
+        );
     }
 }
 
@@ -347,7 +418,8 @@ fn step_jacobian_is_the_product_rule_through_the_tableau() {
                     a_d += &kz[i] * (h * tab.b[i]);
                     b_d += &ku[i] * (h * tab.b[i]);
                 }
-                let lin = step_jacobian(&s, &q, &u, effects.then_some(&speeds[..]), Some(wind)).unwrap();
+                let lin =
+                    step_jacobian(&s, &q, &u, effects.then_some(&speeds[..]), Some(wind)).unwrap();
                 let what = format!("{model} {scheme} effects {effects}");
                 assert_close(&lin.a, &a_d, 1e-12, &what);
                 assert_close(&lin.b, &b_d, 1e-12, &what);
@@ -380,18 +452,36 @@ mod trim {
     #[test]
     fn hover_climb_and_turn_are_steady() {
         for model in ModelKind::EVERY {
-            for (layout_name, effects) in [("quad_plus", false), ("quad_x", true), ("hexa_x", true)] {
+            for (layout_name, effects) in [("quad_plus", false), ("quad_x", true), ("hexa_x", true)]
+            {
                 let v = vehicle(layout_name, effects);
                 let s = sim(&v, model, EulerSequence::Zyx, Scheme::Ode4);
-                for (velocity, yaw_rate) in [([0.0; 3], 0.0), ([0.0, 0.0, 2.0], 0.0), ([3.0, 1.0, 0.5], 0.0), ([4.0, 0.0, 0.0], 0.5)] {
+                for (velocity, yaw_rate) in [
+                    ([0.0; 3], 0.0),
+                    ([0.0, 0.0, 2.0], 0.0),
+                    ([3.0, 1.0, 0.5], 0.0),
+                    ([4.0, 0.0, 0.0], 0.5),
+                ] {
                     let what = format!("{model} {layout_name} {velocity:?} {yaw_rate}");
-                    let t = trim(&s, velocity, yaw_rate, [0.0; 3]).unwrap_or_else(|e| panic!("{what}: {e}"));
+                    let t = trim(&s, velocity, yaw_rate, [0.0; 3])
+                        .unwrap_or_else(|e| panic!("{what}: {e}"));
                     assert!(t.residual <= 1e-10, "{what}");
                     // The trim's own equations: p_ddot = r e3 x v, eta_ddot = 0.
-                    let lin = jacobian(&s, &t.q, &t.rotor_speeds, (!v.motor.is_ideal()).then_some(&t.rotor_speeds[..]), None).unwrap();
+                    let lin = jacobian(
+                        &s,
+                        &t.q,
+                        &t.rotor_speeds,
+                        (!v.motor.is_ideal()).then_some(&t.rotor_speeds[..]),
+                        None,
+                    )
+                    .unwrap();
                     let expect = [-yaw_rate * velocity[1], yaw_rate * velocity[0], 0.0];
                     for i in 0..3 {
-                        assert!((lin.value[6 + i] - expect[i]).abs() < 1e-9, "{what}: {}", lin.value);
+                        assert!(
+                            (lin.value[6 + i] - expect[i]).abs() < 1e-9,
+                            "{what}: {}",
+                            lin.value
+                        );
                         assert!(lin.value[9 + i].abs() < 1e-9, "{what}: {}", lin.value);
                     }
                     if model == ModelKind::NewtonEulerQuat && effects {
@@ -401,7 +491,10 @@ mod trim {
                     let end = fly(&s, &t.q, &t.rotor_speeds, 200);
                     let speed = |q: &State| q.fixed_rows::<3>(6).norm();
                     assert!((speed(&end) - speed(&t.q)).abs() < 1e-6, "{what}: {end}");
-                    assert!((end[3] - t.q[3]).abs() < 1e-6 && (end[4] - t.q[4]).abs() < 1e-6, "{what}: {end}");
+                    assert!(
+                        (end[3] - t.q[3]).abs() < 1e-6 && (end[4] - t.q[4]).abs() < 1e-6,
+                        "{what}: {end}"
+                    );
                     assert!((end[11] - yaw_rate).abs() < 1e-6, "{what}: {end}");
                     if velocity == [0.0; 3] {
                         assert!(end.fixed_rows::<3>(0).norm() < 1e-6, "{what}: {end}");
@@ -414,7 +507,12 @@ mod trim {
     #[test]
     fn drag_tilts_into_the_flight_and_costs_thrust() {
         let v = vehicle("quad_x", true);
-        let s = sim(&v, ModelKind::RevisedEulerLagrange, EulerSequence::Zyx, Scheme::Ode3);
+        let s = sim(
+            &v,
+            ModelKind::RevisedEulerLagrange,
+            EulerSequence::Zyx,
+            Scheme::Ode3,
+        );
         let hover = trim(&s, [0.0; 3], 0.0, [0.0; 3]).unwrap();
         let fast = trim(&s, [5.0, 0.0, 0.0], 0.0, [0.0; 3]).unwrap();
         // Forward flight against drag: nose down (positive pitch for zyx about body y tilts
@@ -429,16 +527,34 @@ mod trim {
         let v = vehicle("quad_x", true);
         let s = sim(&v, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3);
         // Climbing at 200 m/s against the drag needs more than the motors' 900 rad/s.
-        let e = trim(&s, [0.0, 0.0, 200.0], 0.0, [0.0; 3]).unwrap_err().to_string();
+        let e = trim(&s, [0.0, 0.0, 200.0], 0.0, [0.0; 3])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("velocity") && e.contains("900"), "{e}");
-        let e = trim(&s, [f64::NAN, 0.0, 0.0], 0.0, [0.0; 3]).unwrap_err().to_string();
+        let e = trim(&s, [f64::NAN, 0.0, 0.0], 0.0, [0.0; 3])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("velocity[0]"), "{e}");
         let mut skew = v.clone();
         skew.drag.linear = [0.05, 0.06, 0.08];
-        let e = trim(&sim(&skew, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3), [1.0, 0.0, 0.0], 0.3, [0.0; 3]).unwrap_err().to_string();
+        let e = trim(
+            &sim(
+                &skew,
+                ModelKind::NewtonEuler,
+                EulerSequence::Zyx,
+                Scheme::Ode3,
+            ),
+            [1.0, 0.0, 0.0],
+            0.3,
+            [0.0; 3],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("heading"), "{e}");
         let xyz = sim(&v, ModelKind::NewtonEuler, EulerSequence::Xyz, Scheme::Ode3);
-        let e = trim(&xyz, [1.0, 0.0, 0.0], 0.3, [0.0; 3]).unwrap_err().to_string();
+        let e = trim(&xyz, [1.0, 0.0, 0.0], 0.3, [0.0; 3])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("yaw_rate"), "{e}");
         // Rotors on one line: no moment about that line, a singular allocation.
         let mut line = Vehicle::paper();
@@ -448,7 +564,12 @@ mod trim {
                 spin: if i % 2 == 0 { 1.0 } else { -1.0 },
             })
             .collect();
-        let s = sim(&line, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3);
+        let s = sim(
+            &line,
+            ModelKind::NewtonEuler,
+            EulerSequence::Zyx,
+            Scheme::Ode3,
+        );
         let e = trim(&s, [0.0; 3], 0.0, [0.0; 3]).unwrap_err().to_string();
         assert!(e.contains("allocation") && e.contains("rank 3"), "{e}");
     }

@@ -72,3 +72,34 @@ pub fn linearize<'py>(
         b.into_pyarray(py).reshape([batch, nz, n])?,
     ))
 }
+
+/// The trim of `sim`'s model at world `velocity` (m/s) and `yaw_rate` (rad/s) in a constant
+/// `wind`: `(q (12,), rotor_speeds (n,), iterations, residual)` (core `trim.rs`).
+#[pyfunction]
+#[pyo3(signature = (sim, velocity, yaw_rate, wind))]
+#[allow(clippy::type_complexity)]
+pub fn trim<'py>(
+    py: Python<'py>,
+    sim: PyRef<'py, PySimulator>,
+    velocity: [f64; 3],
+    yaw_rate: f64,
+    wind: [f64; 3],
+) -> PyResult<(
+    Bound<'py, numpy::PyArray1<f64>>,
+    Bound<'py, numpy::PyArray1<f64>>,
+    usize,
+    f64,
+)> {
+    let core = sim.core();
+    let t = py.detach(|| -> CoreResult<_> {
+        Ok(fastrotor_dynamics::trim::trim(
+            core, velocity, yaw_rate, wind,
+        )?)
+    })?;
+    Ok((
+        t.q.as_slice().to_vec().into_pyarray(py),
+        t.rotor_speeds.into_pyarray(py),
+        t.iterations,
+        t.residual,
+    ))
+}

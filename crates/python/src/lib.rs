@@ -57,6 +57,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulator::PySimulator>()?;
     m.add_class::<stepper::PyStepper>()?;
     m.add_function(wrap_pyfunction!(jacobian::linearize, m)?)?;
+    m.add_function(wrap_pyfunction!(jacobian::trim, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::rotation_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::w_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::w_partials, m)?)?;

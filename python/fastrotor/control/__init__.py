@@ -49,11 +49,13 @@ from .loop import (
     attitude_torque,
     run_together,
 )
+from .lqr import LQR, lqr
 from .references import Helix, Hover, SampledTrajectory, Step, reference_state
 from .references import References as References
 
 __all__ = [
     "COMPENSATIONS",
+    "LQR",
     "PLANTS",
     "SCALINGS",
     "ClosedLoop",
@@ -70,6 +72,7 @@ __all__ = [
     "Step",
     "allocate",
     "attitude_torque",
+    "lqr",
     "reference_state",
     "run_together",
 ]
