@@ -261,7 +261,7 @@ fn batched_equals_one_by_one() {
 fn bad_input_is_named() {
     let v = vehicle("quad_plus", false);
     let s = sim(&v, ModelKind::NewtonEuler, EulerSequence::Zyx, Scheme::Ode3);
-    let msg = |r: fastrotor_dynamics::Result<_>| format!("{}", r.err().expect("an error"));
+    let msg = |r: fastrotor_dynamics::Result<_>| format!("{}", r.expect_err("an error"));
     let q = State::zeros();
     assert!(msg(jacobian(&s, &q, &[470.0; 3], None, None)).contains("u"));
     assert!(msg(jacobian(&s, &q, &[470.0, -1.0, 470.0, 470.0], None, None)).contains("u[0, 1]"));
@@ -476,12 +476,8 @@ mod trim {
                     )
                     .unwrap();
                     let expect = [-yaw_rate * velocity[1], yaw_rate * velocity[0], 0.0];
-                    for i in 0..3 {
-                        assert!(
-                            (lin.value[6 + i] - expect[i]).abs() < 1e-9,
-                            "{what}: {}",
-                            lin.value
-                        );
+                    for (i, e) in expect.iter().enumerate() {
+                        assert!((lin.value[6 + i] - e).abs() < 1e-9, "{what}: {}", lin.value);
                         assert!(lin.value[9 + i].abs() < 1e-9, "{what}: {}", lin.value);
                     }
                     if model == ModelKind::NewtonEulerQuat && effects {

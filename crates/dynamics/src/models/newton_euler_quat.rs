@@ -271,6 +271,7 @@ fn axis(k: usize) -> nalgebra::Unit<Vector3<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::models::Model;
     use crate::sequence::EulerSequence;
     use crate::vehicle::Vehicle;
     use approx::assert_relative_eq;
