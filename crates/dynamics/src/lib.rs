@@ -36,12 +36,14 @@ pub mod control;
 pub mod effects;
 pub mod error;
 pub mod input;
+pub mod jacobian;
 mod lanes;
 pub mod models;
 pub mod rollout;
 pub mod scheme;
 pub mod sequence;
 pub mod stepper;
+pub mod trim;
 pub mod vehicle;
 
 pub use nalgebra;
