@@ -104,14 +104,16 @@ def simulators(vehicle, sequence, gyroscopic, rotor_acceleration):
 
 
 def rotor_wrench(vehicle: fr.Vehicle, u: np.ndarray, u_dot: np.ndarray):
-    """T, M = sum r_i x (k u_i^2 e3) - b sum s_i u_i^2 e3, Omega_r, Omega_r_dot from the rotors."""
+    """T, M = sum r_i x (k u_i^2 e3) - b sum s_i u_i^2 e3, Omega_r, Omega_r_dot from the rotors
+    (``Omega_r = sum s_i u_i``, or ``sum u_i`` for ``gyroscopic_sum="unsigned"``: section 7)."""
     r = np.array([rot.position for rot in vehicle.rotors])
     s = np.array([rot.spin for rot in vehicle.rotors], dtype=float)
+    g = s if vehicle.gyroscopic_sum == "signed" else np.ones_like(s)
     f = vehicle.k_thrust * u**2
     thrust = f.sum(axis=1)
     moment = np.cross(r[None, :, :], f[:, :, None] * np.array([0.0, 0.0, 1.0])).sum(axis=1)
     moment[:, 2] -= vehicle.k_drag * (s * u**2).sum(axis=1)
-    return thrust, moment, (s * u).sum(axis=1), (s * u_dot).sum(axis=1)
+    return thrust, moment, (g * u).sum(axis=1), (g * u_dot).sum(axis=1)
 
 
 def reference_derivative(vehicle, sequence, gyroscopic, rotor_acceleration, q, u, u_dot):
@@ -186,6 +188,31 @@ def test_models_match_an_independent_reference(sequence, gyroscopic, rotor_accel
         # The literature model is not the same dynamics.
         el = sims["el"].derivative(q, u, u_dot)
         assert np.median(block_error(el, ref)) > 1e-3
+
+
+@pytest.mark.parametrize("sequence", fr.SEQUENCES)
+def test_unsigned_gyroscopic_sum_keeps_rel_equal_to_ne(sequence):
+    """docs/design.md section 7: with ``gyroscopic_sum="unsigned"`` (``M_g`` and ``M_a`` from
+    ``sum u_i``, the drag torque with its spins) N-E and r-E-L are still the same dynamics, both
+    equal the numpy reference of that variant, and the variant differs from the signed one."""
+    rng = np.random.default_rng([16, fr.SEQUENCES.index(sequence)])
+    worst = 0.0
+    for _ in range(3):
+        signed = random_vehicle(rng)
+        veh = signed.replace(gyroscopic_sum="unsigned")
+        q = random_states(rng, 300, sequence)
+        u = rng.uniform(0.0, 900.0, (300, veh.n_rotors))
+        u_dot = rng.uniform(-2000.0, 2000.0, (300, veh.n_rotors))
+        ref = reference_derivative(veh, sequence, True, True, q, u, u_dot)
+        sims = simulators(veh, sequence, True, True)
+        ne, rel = sims["ne"].derivative(q, u, u_dot), sims["rel"].derivative(q, u, u_dot)
+        worst = max(worst, float(block_error(ne, rel).max()))
+        for model, d in (("ne", ne), ("rel", rel)):
+            err = block_error(d, ref)
+            assert err.max() <= RTOL, f"unsigned {model} vs numpy reference: {err.max():.3e}"
+        other = simulators(signed, sequence, True, True)["rel"].derivative(q, u, u_dot)
+        assert np.min(np.max(np.abs(other[:, 9:] - rel[:, 9:]), axis=1)) > 0
+    assert worst <= RTOL, f"{sequence}: unsigned N-E vs r-E-L {worst:.3e}"
 
 
 @pytest.mark.parametrize("sequence", fr.SEQUENCES)

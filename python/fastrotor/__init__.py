@@ -22,7 +22,7 @@ from .kinematics import SEQUENCES, coriolis, rotation_matrix, singularity_distan
 from .metrics import BLOCKS, block_rmse, rmse
 from .simulator import ALL_MODELS, KERNELS, MODELS, ORDERS, SCHEMES, Simulator, Sinusoid, VehicleBatch
 from .stepper import Stepper
-from .vehicle import LAYOUTS, PRESETS, Drag, Motor, Rotor, Vehicle, layout
+from .vehicle import GYROSCOPIC_SUMS, LAYOUTS, PRESETS, Drag, Motor, Rotor, Vehicle, layout
 
 __all__ = [
     "__version__",
@@ -33,6 +33,7 @@ __all__ = [
     "Helix",
     "IntegrationError",
     "KERNELS",
+    "GYROSCOPIC_SUMS",
     "LAYOUTS",
     "MODELS",
     "ORDERS",

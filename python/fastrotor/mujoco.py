@@ -40,7 +40,15 @@ What is modelled (:func:`build_mjcf`)
     region; a tracking error decays by about 0.4 per step).
 
   The yaw reaction torque (the motors' reaction on the frame), the gyroscopic torque and the
-  reaction to rotor acceleration all come out of MuJoCo's multibody dynamics. The commanded
+  reaction to rotor acceleration all come out of MuJoCo's multibody dynamics.
+- The unsigned gyroscopic sum (``vehicle.gyroscopic_sum == "unsigned"``, docs/design.md section
+  7): every hinge spins counter-clockwise (the servos drive ``qvel_i`` to ``+u_i``, ``h_i = +1``
+  below in place of ``s_i``), so the rotor momenta add up, while ``aero{i}`` and ``drive{i}``
+  keep ``s_i``: the frame still feels the yaw drag reaction ``-s_i b u_i^2`` (for a rotor with
+  ``s_i = -1`` the aerodynamic torque on the rotor then points along its spin, which is the
+  hypothesis's fiction, not a physical propeller). MuJoCo's dynamics then produce
+  ``-Jr (omega x e3) sum u_i`` and, under rotor acceleration, ``-Jr sum u_dot_i e3``, the
+  unsigned variant of our models, without our formula. With the signed default ``h_i = s_i``. The commanded
   ``u`` sets the thrust and drag; the achieved hinge speeds are read back and their worst
   relative deviation from the command is reported (:attr:`MujocoResult.max_rotor_speed_deviation`).
 - First-order motors and drag (docs/design.md section 7), when the vehicle has them: the motor
@@ -152,6 +160,7 @@ def _validated(vehicle: Any) -> Vehicle:
         gravity=vehicle.gravity,
         motor=getattr(vehicle, "motor", Motor()),
         drag=getattr(vehicle, "drag", Drag()),
+        gyroscopic_sum=getattr(vehicle, "gyroscopic_sum", "signed"),
     )
 
 
@@ -163,6 +172,7 @@ class _Params:
     inertia: np.ndarray  # (3, 3)
     positions: np.ndarray  # (n, 3)
     spins: np.ndarray  # (n,)
+    hinges: np.ndarray  # (n,): each hinge's spin direction h_i, s_i (signed) or +1 (unsigned)
     k_thrust: float
     k_drag: float
     rotor_inertia: float
@@ -188,6 +198,7 @@ class _Params:
             inertia=0.5 * (inertia + inertia.T),  # symmetric to 1e-12 (relative) already
             positions=np.array([r.position for r in v.rotors], dtype=float),
             spins=np.array([float(r.spin) for r in v.rotors]),
+            hinges=np.array([float(r.spin) if v.gyroscopic_sum == "signed" else 1.0 for r in v.rotors]),
             k_thrust=float(v.k_thrust),
             k_drag=float(v.k_drag),
             rotor_inertia=rotor_inertia,
@@ -260,8 +271,8 @@ def build_mjcf(vehicle: Any, *, dt: float, rotor_mass: float | None = None) -> s
     ``kv = 2 Jr / h``, ``kp = Jr / h^2``); ``rotor_mass`` is the mass of each rotor body in kg
     (default 1 % of ``vehicle.mass``). See the module docstring for what is modelled. The
     ``4 n`` actuators are ordered ``aero0..aero{n-1}``, ``drive0..``, ``servo0..``, ``phase0..``
-    with controls ``u_i^2`` (rad^2/s^2), ``s_i b u_i^2`` (N m), ``s_i u_i`` and ``s_i u_i``
-    (rad/s). Numbers are written with full double precision (``repr``).
+    with controls ``u_i^2`` (rad^2/s^2), ``s_i b u_i^2`` (N m), ``h_i u_i`` and ``h_i u_i``
+    (rad/s), ``h_i`` the hinge direction (``s_i``, or ``+1`` under the unsigned gyroscopic sum). Numbers are written with full double precision (``repr``).
     """
     h = _positive_finite("dt", dt, "s")
     par = _Params.of(vehicle)
@@ -292,7 +303,7 @@ def build_mjcf(vehicle: Any, *, dt: float, rotor_mass: float | None = None) -> s
         f'      <inertial pos="{_vec(fi.frame_com)}" mass="{_fmt(fi.frame_mass)}" fullinertia="{_vec(full)}"/>',
         f'      <geom name="hub" type="sphere" size="{_fmt(0.25 * disc)}" {vis} rgba="0.3 0.3 0.3 1"/>',
     ]
-    for i, (r, s) in enumerate(zip(par.positions, par.spins)):
+    for i, (r, s) in enumerate(zip(par.positions, par.hinges)):
         rgba = "0.2 0.4 0.9 0.6" if s > 0 else "0.9 0.3 0.2 0.6"
         lines += [
             f'      <geom name="arm{i}" type="capsule" fromto="0 0 0 {_vec(r)}"'
@@ -367,9 +378,10 @@ class MujocoResult:
 
     ``q``: ``(N + 1, 12)`` states ``[p, eta, p_dot, eta_dot]`` at ``t``, the first being the
     initial state; ``t``: ``(N + 1,)`` sample times, s; ``max_rotor_speed_deviation``: the worst
-    ``|s_i qvel_i - u_i| / max(u_i, 1 rad/s)`` over all rotors and samples (achieved hinge speed
+    ``|h_i qvel_i - u_i| / max(u_i, 1 rad/s)`` over all rotors and samples (achieved hinge speed
     at the end of each step against the speed commanded over it); ``rotor_speed``:
-    ``(N + 1, n_rotors)`` achieved rotor speeds ``s_i qvel_i``, rad/s; ``motor_speed``: with a
+    ``(N + 1, n_rotors)`` achieved rotor speeds ``h_i qvel_i`` (``h_i = s_i``, or ``+1`` under the
+    unsigned gyroscopic sum), rad/s; ``motor_speed``: with a
     first-order motor, ``(N + 1, n_rotors)`` motor states ``u_m`` (what the hinges track and the
     deviation is measured against), rad/s.
     """
@@ -456,10 +468,10 @@ class MujocoPlant:
         return arr
 
     def _ctrl(self, u: np.ndarray) -> np.ndarray:
-        """Controls for rotor speeds ``u`` (..., n): ``[u^2, s b u^2, s u, s u]``."""
-        s = self._par.spins
+        """Controls for rotor speeds ``u`` (..., n): ``[u^2, s b u^2, h u, h u]``."""
+        s, h = self._par.spins, self._par.hinges
         u2 = u * u
-        return np.concatenate([u2, s * self._par.k_drag * u2, s * u, s * u], axis=-1)
+        return np.concatenate([u2, s * self._par.k_drag * u2, h * u, h * u], axis=-1)
 
     @property
     def _effects(self) -> bool:
@@ -475,7 +487,7 @@ class MujocoPlant:
             return
         motor = self._par.motor
         h = self.timestep
-        s, b = self._par.spins, self._par.k_drag
+        s, hinge, b = self._par.spins, self._par.hinges, self._par.k_drag
         for _ in range(self.substeps):
             if motor.is_ideal:
                 mean, mean_sq = u, u * u
@@ -491,7 +503,7 @@ class MujocoPlant:
                 mean = c + d0 * f1
                 mean_sq = c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2
                 self.motor_speed = c + d0 * e
-            d.ctrl[:] = np.concatenate([mean_sq, s * b * mean_sq, s * mean, s * mean])
+            d.ctrl[:] = np.concatenate([mean_sq, s * b * mean_sq, hinge * mean, hinge * mean])
             if not self._par.drag.is_zero:
                 self._apply_drag(mean)
             mujoco.mj_step(m, d)
@@ -536,7 +548,7 @@ class MujocoPlant:
         d.qpos[a + 3 : a + 7] = quat
         d.qvel[v : v + 3] = q[6:9]
         d.qvel[v + 3 : v + 6] = w @ q[9:12]
-        d.qvel[self._hinge_dof] = self._par.spins * u0
+        d.qvel[self._hinge_dof] = self._par.hinges * u0
         d.ctrl[:] = self._ctrl(u0)
         self.motor_speed = None if self._par.motor.is_ideal else np.array(u0, dtype=float)
         self.max_rotor_speed_deviation = 0.0
@@ -575,7 +587,7 @@ class MujocoPlant:
         u = self._check_u("u", u, (self.n_rotors,))
         d = self.data
         self._advance(u)
-        speed = self._par.spins * d.qvel[self._hinge_dof]
+        speed = self._par.hinges * d.qvel[self._hinge_dof]
         dev = self._deviation(u if self.motor_speed is None else self.motor_speed, speed)
         self.max_rotor_speed_deviation = max(self.max_rotor_speed_deviation, dev)
         return self.state()
@@ -597,8 +609,8 @@ class MujocoPlant:
 
     @property
     def rotor_speed(self) -> np.ndarray:
-        """Achieved rotor speeds ``s_i qvel_i`` (n_rotors,), rad/s."""
-        return self._par.spins * self.data.qvel[self._hinge_dof]
+        """Achieved rotor speeds ``h_i qvel_i`` (n_rotors,), rad/s."""
+        return self._par.hinges * self.data.qvel[self._hinge_dof]
 
     # ---------------------------------------------------------------- open loop
     def rollout(self, q0: Any, u: Any, rotor_speeds0: Any = None) -> MujocoResult:
@@ -641,7 +653,7 @@ class MujocoPlant:
             qpos[k + 1] = d.qpos[a : a + 7]
             qvel[k + 1] = d.qvel[v : v + 6]
             hinge[k + 1] = d.qvel[dof]
-        speed = hinge * self._par.spins
+        speed = hinge * self._par.hinges
         dev = self._deviation(u, speed[1:]) if n_steps else 0.0
         self.max_rotor_speed_deviation = dev
         q = self._to_q(qpos, qvel, q0[3:6])
@@ -664,7 +676,7 @@ class MujocoPlant:
             self._advance(u[k])
             qpos[k + 1], qvel[k + 1], hinge[k + 1] = d.qpos[a : a + 7], d.qvel[v : v + 6], d.qvel[self._hinge_dof]
             motor[k + 1] = u[k] if self.motor_speed is None else self.motor_speed
-        speed = hinge * self._par.spins
+        speed = hinge * self._par.hinges
         target = u if self.motor_speed is None else motor[1:]
         dev = self._deviation(target, speed[1:]) if n_steps else 0.0
         self.max_rotor_speed_deviation = dev
@@ -778,7 +790,7 @@ class MujocoPlantBatch:
             mujoco.mj_step(m, d, nstep=nsub)
             speed[k] = d.qvel[dof]
             bad[k] = d.warning[bad_qacc].number > 0
-        speed *= pl._par.spins
+        speed *= pl._par.hinges
         dev = np.max(np.abs(speed - ua) / np.maximum(ua, _SPEED_FLOOR), axis=1)
         self.max_rotor_speed_deviation[idx] = np.maximum(self.max_rotor_speed_deviation[idx], dev)
         q = self._states(idx)

@@ -125,7 +125,9 @@ class VehicleBatch:
 
     Fields (SI units as :class:`fastrotor.Vehicle`): ``mass`` (B,), ``inertia`` (B, 3, 3),
     ``positions`` (B, n, 3) rotor positions, ``spins`` (B, n), ``k_thrust`` (B,), ``k_drag`` (B,),
-    ``rotor_inertia`` (B,), ``gravity`` (B,). Build one with :meth:`stack` (a list of vehicles)
+    ``rotor_inertia`` (B,), ``gravity`` (B,); and ``gyroscopic_sum`` (``"signed"`` or
+    ``"unsigned"``, :attr:`fastrotor.Vehicle.gyroscopic_sum`), one for the whole batch. Build one
+    with :meth:`stack` (a list of vehicles)
     or :meth:`around` (a base vehicle with some fields given per trajectory):
 
     >>> import fastrotor as fr, numpy as np
@@ -144,8 +146,12 @@ class VehicleBatch:
     k_drag: np.ndarray
     rotor_inertia: np.ndarray
     gravity: np.ndarray
+    gyroscopic_sum: str = "signed"
 
     def __post_init__(self) -> None:
+        from .vehicle import gyroscopic_sum_name
+
+        object.__setattr__(self, "gyroscopic_sum", gyroscopic_sum_name(self.gyroscopic_sum))
         mass = _checks.floats("vehicles.mass", self.mass)
         if mass.ndim != 1:
             raise _checks.shape_error("vehicles.mass", "(B,)", mass)
@@ -199,6 +205,11 @@ class VehicleBatch:
         for i, v in enumerate(vs):
             if v.n_rotors != n:
                 raise ValueError(f"vehicles[{i}] must have {n} rotors (as vehicles[0]), got {v.n_rotors}")
+            if v.gyroscopic_sum != vs[0].gyroscopic_sum:
+                raise ValueError(
+                    f"vehicles[{i}].gyroscopic_sum must be {vs[0].gyroscopic_sum!r} (as vehicles[0]: one for the "
+                    f"whole batch), got {v.gyroscopic_sum!r}"
+                )
         return cls(
             mass=np.array([p["mass"] for p in parts]),
             inertia=np.stack([p["inertia"].reshape(3, 3) for p in parts]),
@@ -208,6 +219,7 @@ class VehicleBatch:
             k_drag=np.array([p["k_drag"] for p in parts]),
             rotor_inertia=np.array([p["rotor_inertia"] for p in parts]),
             gravity=np.array([p["gravity"] for p in parts]),
+            gyroscopic_sum=vs[0].gyroscopic_sum,
         )
 
     @classmethod
@@ -245,7 +257,7 @@ class VehicleBatch:
                 raise _checks.shape_error(
                     f"vehicles.{f}", str((size,) + np.shape(default)), np.asarray(value)
                 ) from None
-        return cls(**arrays)
+        return cls(**arrays, gyroscopic_sum=base.gyroscopic_sum)
 
     def vehicle(self, b: int) -> Vehicle:
         """Vehicle ``b`` as a :class:`fastrotor.Vehicle` (validated)."""
@@ -264,6 +276,7 @@ class VehicleBatch:
             k_drag=float(self.k_drag[b]),
             rotor_inertia=float(self.rotor_inertia[b]),
             gravity=float(self.gravity[b]),
+            gyroscopic_sum=self.gyroscopic_sum,
         )
 
 
@@ -296,7 +309,8 @@ class Simulator:
     dt : step, s (default 0.01).
     sequence : Euler sequence of eta, one of ``fastrotor.SEQUENCES`` (default ``"zyx"``).
     gyroscopic : include the rotor gyroscopic torque ``-Jr (omega x e3) sum s_i u_i``
-        (default True).
+        (default True; ``sum u_i`` for a vehicle with ``gyroscopic_sum="unsigned"``, see
+        :class:`fastrotor.Vehicle`).
     rotor_acceleration : include the rotor-acceleration reaction ``-Jr sum s_i u_dot_i e3``
         (default False, as the paper; ``u_dot`` is exact for :class:`Sinusoid` inputs and 0 for
         held arrays).

@@ -26,6 +26,8 @@ from . import _checks, _core
 PRESETS: tuple[str, ...] = _core.PRESETS
 #: Names of the rotor layouts (:func:`layout`).
 LAYOUTS: tuple[str, ...] = _core.LAYOUTS
+#: Values of :attr:`Vehicle.gyroscopic_sum`: ``"signed"`` (the default, physics) and ``"unsigned"``.
+GYROSCOPIC_SUMS: tuple[str, ...] = _core.GYROSCOPIC_SUMS
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,14 @@ class Vehicle:
     gravity : m/s^2 (world -z), default 9.81.
     motor : the rotors' :class:`Motor` (default ideal), or a mapping of its fields.
     drag : the :class:`Drag` coefficients (default none), or a mapping of its fields.
+    gyroscopic_sum : the rotor-speed sum of the gyroscopic torque (docs/design.md sections 2
+        and 7): ``"signed"`` (default, the physics: ``M_g = -Jr (omega x e3) sum s_i u_i``, the
+        rotor momenta of counter-rotating rotors cancel) or ``"unsigned"`` (``sum u_i``: every
+        rotor's angular momentum along +z_body, the variant that tests what the paper's
+        published numbers imply). The yaw drag torque keeps each rotor's spin either way; the
+        rotor-acceleration reaction (``rotor_acceleration=True``) takes the same sum,
+        ``-Jr sum u_dot_i e3``. Every model, the fast kernels, per-trajectory batches, the closed
+        loop and the MuJoCo plant (its rotor hinges then all spin counter-clockwise) follow it.
     """
 
     mass: float
@@ -151,6 +161,7 @@ class Vehicle:
     name: str | None = field(default=None, compare=False)
     motor: Motor = field(default_factory=Motor)
     drag: Drag = field(default_factory=Drag)
+    gyroscopic_sum: str = "signed"
 
     def __post_init__(self) -> None:
         for f in ("mass", "k_thrust", "k_drag", "rotor_inertia", "gravity"):
@@ -172,6 +183,7 @@ class Vehicle:
             raise TypeError(f"motor must be a fastrotor.Motor, got {type(self.motor).__name__}")
         if not isinstance(self.drag, Drag):
             raise TypeError(f"drag must be a fastrotor.Drag, got {type(self.drag).__name__}")
+        object.__setattr__(self, "gyroscopic_sum", gyroscopic_sum_name(self.gyroscopic_sum))
         _core.validate_vehicle(self)
 
     # -- construction -------------------------------------------------------------------------
@@ -201,6 +213,7 @@ class Vehicle:
                 parasitic=(p.drag[1][0], p.drag[1][1], p.drag[1][2]),
                 rotor=(p.drag[2][0], p.drag[2][1]),
             ),
+            gyroscopic_sum=p.gyroscopic_sum,
         )
 
     def replace(self, **changes: Any) -> Vehicle:
@@ -237,6 +250,7 @@ class Vehicle:
             "gravity": self.gravity,
             "motor": np.array([self.motor.time_constant, self.motor.speed_min, self.motor.speed_max]),
             "drag": np.array(self.drag.linear + self.drag.parasitic + self.drag.rotor),
+            "gyroscopic_sum": np.array(self.gyroscopic_sum),
         }
 
     @property
@@ -265,6 +279,7 @@ class Vehicle:
             "gravity": self.gravity,
             "motor": dataclasses.asdict(self.motor),
             "drag": {k: list(v) for k, v in dataclasses.asdict(self.drag).items()},
+            "gyroscopic_sum": self.gyroscopic_sum,
         }
 
     # -- files --------------------------------------------------------------------------------
@@ -283,6 +298,7 @@ class Vehicle:
             k_drag = 3.0784e-07       # N m s^2
             rotor_inertia = 3.357e-05 # kg m^2
             gravity = 9.81            # m/s^2
+            gyroscopic_sum = "signed" # or "unsigned" (docs/design.md section 7)
 
             [motor]
             time_constant = 0.0       # s (0: ideal)
@@ -304,7 +320,7 @@ class Vehicle:
     @classmethod
     def from_toml(cls, path: str | os.PathLike[str]) -> Vehicle:
         """Read a vehicle written by :meth:`to_toml` (the format is documented there); missing
-        ``gravity``, ``motor``, ``drag`` and ``name`` take their defaults, unknown keys are a
+        ``gravity``, ``motor``, ``drag``, ``gyroscopic_sum`` and ``name`` take their defaults, unknown keys are a
         ``ValueError`` naming them."""
         if sys.version_info >= (3, 11):
             import tomllib
@@ -350,6 +366,7 @@ def _toml_text(v: Vehicle) -> str:
         f"k_drag = {_toml_float(v.k_drag)}  # N m s^2",
         f"rotor_inertia = {_toml_float(v.rotor_inertia)}  # kg m^2",
         f"gravity = {_toml_float(v.gravity)}  # m/s^2",
+        f"gyroscopic_sum = {json.dumps(v.gyroscopic_sum)}  # sum s_i u_i (signed) or sum u_i (unsigned)",
         "",
         "[motor]",
         f"time_constant = {_toml_float(v.motor.time_constant)}  # s (0: ideal)",
@@ -364,6 +381,19 @@ def _toml_text(v: Vehicle) -> str:
     for r in v.rotors:
         lines += ["", "[[rotors]]", f"position = {_toml_array(r.position)}  # m", f"spin = {r.spin}"]
     return "\n".join(lines) + "\n"
+
+
+def gyroscopic_sum_name(value: Any) -> str:
+    """``value`` as one of :data:`GYROSCOPIC_SUMS` (case-insensitive); a ``TypeError`` or
+    ``ValueError`` naming ``gyroscopic_sum`` otherwise."""
+    if not isinstance(value, str):
+        raise TypeError(f"gyroscopic_sum must be one of {list(GYROSCOPIC_SUMS)} (a str), got {type(value).__name__} {value!r}")
+    key = value.strip().lower()
+    if key not in GYROSCOPIC_SUMS:
+        raise ValueError(
+            f"gyroscopic_sum must be 'signed' (sum s_i u_i, the default) or 'unsigned' (sum u_i), got {value!r}"
+        )
+    return key
 
 
 def layout(kind: str, arm_length: float, spins: Sequence[int] | None = None) -> tuple[Rotor, ...]:

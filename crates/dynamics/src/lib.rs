@@ -58,7 +58,7 @@ pub use rollout::{Extras, Kernel, Record, SimConfig, Simulator};
 pub use scheme::{Scheme, Tableau};
 pub use sequence::EulerSequence;
 pub use stepper::Stepper;
-pub use vehicle::{layout, Drive, Mixer, RigidBody, Rotor, Vehicle};
+pub use vehicle::{layout, Drive, GyroscopicSum, Mixer, RigidBody, Rotor, Vehicle};
 
 // The unit tests share the integration tests' helpers, which name the crate by its name.
 #[cfg(test)]

@@ -43,6 +43,75 @@ impl Rotor {
     }
 }
 
+/// Which rotor-speed sum drives the gyroscopic torque (docs/design.md sections 2 and 7).
+///
+/// ```text
+/// Signed:    M_g = -Jr (omega x e3) sum s_i u_i,   M_a = -Jr (sum s_i u_dot_i) e3
+/// Unsigned:  M_g = -Jr (omega x e3) sum u_i,       M_a = -Jr (sum u_dot_i) e3
+/// ```
+///
+/// `Signed` is the physics (the default, DESIGN.md section 2): each rotor's angular momentum
+/// points along its spin, so counter-rotating rotors cancel. `Unsigned` is the non-default
+/// variant for testing what the paper's published numbers imply: every rotor's angular momentum
+/// points along `+z_body` (all rotors spinning counter-clockwise for the gyroscopic term) while
+/// the yaw drag torque `-b s_i u_i^2` keeps each rotor's spin. The rotor-acceleration reaction
+/// `M_a` (when switched on) is the rate of the same angular momentum `Jr Omega_r e3`, so it
+/// takes the same sum: the MuJoCo plant with every hinge spinning one way has exactly these two
+/// torques. The switch acts where the mixer's spin column is formed ([`RotorColumn::of`]), so
+/// every model, the fast kernels and the closed loop see it from that one place.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum GyroscopicSum {
+    /// `Omega_r = sum s_i u_i` (physics; default).
+    #[default]
+    Signed,
+    /// `Omega_r = sum u_i` (the rotor momenta adding; the paper-hypothesis variant).
+    Unsigned,
+}
+
+impl GyroscopicSum {
+    /// Both, in the order `signed`, `unsigned`.
+    pub const ALL: [GyroscopicSum; 2] = [Self::Signed, Self::Unsigned];
+
+    /// `"signed"` or `"unsigned"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Signed => "signed",
+            Self::Unsigned => "unsigned",
+        }
+    }
+
+    /// Rotor `spin`'s sign in `Omega_r`: the spin itself (signed) or `+1` (unsigned).
+    pub const fn sign(self, spin: f64) -> f64 {
+        match self {
+            Self::Signed => spin,
+            Self::Unsigned => 1.0,
+        }
+    }
+}
+
+impl std::fmt::Display for GyroscopicSum {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for GyroscopicSum {
+    type Err = Error;
+    /// `"signed"` or `"unsigned"` (case-insensitive).
+    fn from_str(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|g| s.eq_ignore_ascii_case(g.name()))
+            .ok_or_else(|| {
+                Error::invalid(
+                    "gyroscopic_sum",
+                    "'signed' (sum s_i u_i, the default) or 'unsigned' (sum u_i)",
+                    format!("{s:?}"),
+                )
+            })
+    }
+}
+
 /// A multirotor: rigid-body and rotor parameters.
 ///
 /// Build one with [`Vehicle::paper`], [`Vehicle::luukkonen`] or by filling the fields, then call
@@ -67,6 +136,8 @@ pub struct Vehicle {
     pub motor: Motor,
     /// Rotor and frame drag coefficients (default zero: no drag).
     pub drag: Drag,
+    /// The rotor-speed sum of the gyroscopic torque (default [`GyroscopicSum::Signed`]).
+    pub gyroscopic_sum: GyroscopicSum,
 }
 
 /// Default spins of the layout builders: alternating `+1, -1, +1, ...`.
@@ -179,6 +250,7 @@ impl Vehicle {
             gravity: 9.81,
             motor: Motor::default(),
             drag: Drag::default(),
+            gyroscopic_sum: GyroscopicSum::Signed,
         }
     }
 
@@ -197,6 +269,7 @@ impl Vehicle {
             gravity: 9.81,
             motor: Motor::default(),
             drag: Drag::default(),
+            gyroscopic_sum: GyroscopicSum::Signed,
         }
     }
 
@@ -228,6 +301,7 @@ impl Vehicle {
                 parasitic: [0.5e-2, 0.5e-2, 1e-2],
                 rotor: [10.2506e-7, 7.553e-7],
             },
+            gyroscopic_sum: GyroscopicSum::Signed,
         }
     }
 
@@ -256,6 +330,7 @@ impl Vehicle {
                 parasitic: [0.5e-2, 0.5e-2, 1e-2],
                 rotor: [1.19e-4, 2.32e-4],
             },
+            gyroscopic_sum: GyroscopicSum::Signed,
         }
     }
 
@@ -466,8 +541,8 @@ impl RigidBody {
     }
 }
 
-/// The rotor inputs that reach the rigid body: thrust, rotor moments and the signed rotor-speed
-/// sum that drives the gyroscopic torques. `T = f64` for one state (the public type); the fast
+/// The rotor inputs that reach the rigid body: thrust, rotor moments and the rotor-speed sum
+/// `Omega_r` that drives the gyroscopic torques (signed by default; [`GyroscopicSum`]). `T = f64` for one state (the public type); the fast
 /// rollout kernels hold one per vector lane.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Drive<T = f64> {
@@ -475,9 +550,10 @@ pub struct Drive<T = f64> {
     pub thrust: T,
     /// Rotor moment `M = sum r_i x (k u_i^2 e3) - b sum s_i u_i^2 e3`, N m (body frame).
     pub torque: [T; 3],
-    /// `Omega_r = sum s_i u_i`, rad/s.
+    /// `Omega_r = sum s_i u_i` (`sum u_i` under [`GyroscopicSum::Unsigned`]), rad/s.
     pub spin: T,
-    /// `d Omega_r / dt = sum s_i u_dot_i`, rad/s^2 (zero unless rates were requested).
+    /// `d Omega_r / dt = sum s_i u_dot_i` (`sum u_dot_i` unsigned), rad/s^2 (zero unless rates
+    /// were requested).
     pub spin_rate: T,
     /// The wind `w`, world frame, m/s (zero unless a wind was given).
     pub wind: [T; 3],
@@ -513,27 +589,30 @@ impl<L> Drive<L> {
     }
 }
 
-/// One rotor's column of the mixer: thrust and moment per unit `u_i^2`, and its spin (one
-/// vehicle's, or one per vector lane in the fast kernels).
+/// One rotor's column of the mixer: thrust and moment per unit `u_i^2`, and its sign in the
+/// gyroscopic sum `Omega_r` (one vehicle's, or one per vector lane in the fast kernels).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct RotorColumn<T> {
     /// `k`, N s^2.
     pub thrust: T,
-    /// `r_i x (k e3) - b s_i e3 = (k r_y, -k r_x, -b s_i)`, N m s^2.
+    /// `r_i x (k e3) - b s_i e3 = (k r_y, -k r_x, -b s_i)`, N m s^2 (always the rotor's spin).
     pub moment: [T; 3],
-    /// `s_i`.
+    /// The rotor's sign in `Omega_r`: `s_i` ([`GyroscopicSum::Signed`]) or `+1`
+    /// ([`GyroscopicSum::Unsigned`]).
     pub spin: T,
 }
 
 impl RotorColumn<f64> {
-    /// Rotor `rotor` of a vehicle with thrust and drag coefficients `k`, `b`.
-    pub(crate) fn new(k: f64, b: f64, rotor: &Rotor) -> Self {
+    /// Rotor `i` of `vehicle`: the one place the switch [`Vehicle::gyroscopic_sum`] acts (the
+    /// reference mixer and the fast kernels' `VehicleLanes` both build their columns here).
+    pub(crate) fn of(vehicle: &Vehicle, i: usize) -> Self {
+        let (k, b, rotor) = (vehicle.k_thrust, vehicle.k_drag, &vehicle.rotors[i]);
         let r = rotor.position;
         // r x (k w e3) = k w (r_y, -r_x, 0)
         Self {
             thrust: k,
             moment: [k * r.y, -k * r.x, -b * rotor.spin],
-            spin: rotor.spin,
+            spin: vehicle.gyroscopic_sum.sign(rotor.spin),
         }
     }
 }
@@ -545,6 +624,9 @@ impl RotorColumn<f64> {
 /// T = sum k u_i^2,   M = sum (k r_y, -k r_x, -b s_i) u_i^2,   Omega_r = sum s_i u_i,
 /// Omega_r_dot = sum s_i u_dot_i
 /// ```
+///
+/// with `s_i` the columns' `spin` (all `+1` under [`GyroscopicSum::Unsigned`]; the moment keeps
+/// the rotor's own spin).
 ///
 /// summed rotor by rotor from zero (the same operations on `f64` and on every vector lane).
 #[inline(always)]
@@ -589,11 +671,7 @@ pub struct Mixer {
 
 impl Mixer {
     fn new(v: &Vehicle) -> Self {
-        let columns = v
-            .rotors
-            .iter()
-            .map(|r| RotorColumn::new(v.k_thrust, v.k_drag, r))
-            .collect();
+        let columns = (0..v.n_rotors()).map(|i| RotorColumn::of(v, i)).collect();
         let rotor_drag = v.drag.has_rotor_drag().then(|| {
             let d = v.drag.rotor_matrix();
             RotorDragColumns {

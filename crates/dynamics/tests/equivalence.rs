@@ -10,8 +10,8 @@ mod common;
 use common::{random_skewed_vehicle, state_away_from_singularity};
 use fastrotor_dynamics::nalgebra::Matrix3;
 use fastrotor_dynamics::{
-    Error, EulerSequence, HeldBatch, ModelKind, ModelOptions, Scheme, Shared, SimConfig, Simulator,
-    Sinusoid, State, Vehicle,
+    Error, EulerSequence, GyroscopicSum, HeldBatch, ModelKind, ModelOptions, Scheme, Shared,
+    SimConfig, Simulator, Sinusoid, State, Vehicle,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -92,6 +92,61 @@ fn rel_equals_ne_at_random_states_for_all_sequences() {
         overall = overall.max(worst);
     }
     println!("worst N-E vs r-E-L block-relative difference: {overall:e}");
+}
+
+/// N-E = r-E-L also under the unsigned gyroscopic sum (docs/design.md section 7): random skewed
+/// vehicles, every sequence, gyroscopic and rotor-acceleration torques on.
+#[test]
+fn rel_equals_ne_under_the_unsigned_gyroscopic_sum() {
+    let mut worst: f64 = 0.0;
+    let mut counted = 0;
+    for (s, seq) in EulerSequence::ALL.into_iter().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2000 + s as u64);
+        for _ in 0..5 {
+            let veh = Vehicle {
+                gyroscopic_sum: GyroscopicSum::Unsigned,
+                ..random_skewed_vehicle(&mut rng)
+            };
+            let n = veh.n_rotors();
+            let options = ModelOptions {
+                sequence: seq,
+                gyroscopic: true,
+                rotor_acceleration: true,
+            };
+            let ne = simulator(&veh, ModelKind::NewtonEuler, options);
+            let rel = simulator(&veh, ModelKind::RevisedEulerLagrange, options);
+            let signed = Vehicle {
+                gyroscopic_sum: GyroscopicSum::Signed,
+                ..veh.clone()
+            };
+            let rel_signed = simulator(&signed, ModelKind::RevisedEulerLagrange, options);
+            // A vehicle whose spins are all +1 has the two sums equal.
+            let differs = veh.rotors.iter().any(|r| r.spin < 0.0);
+            counted += usize::from(differs);
+            for _ in 0..40 {
+                let q = state_away_from_singularity(&mut rng, seq, MARGIN);
+                let u: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..900.0)).collect();
+                let ud: Vec<f64> = (0..n).map(|_| rng.random_range(-2000.0..2000.0)).collect();
+                let a = ne.derivative(&q, &u, Some(&ud)).unwrap();
+                let b = rel.derivative(&q, &u, Some(&ud)).unwrap();
+                worst = worst.max(block_error(&a, &b));
+                let c = rel_signed.derivative(&q, &u, Some(&ud)).unwrap();
+                if differs {
+                    assert!(
+                        block_error(&b, &c) > 1e-12,
+                        "{seq}: the unsigned sum changes nothing"
+                    );
+                } else {
+                    assert_eq!(b, c);
+                }
+            }
+        }
+    }
+    assert!(counted >= 40, "only {counted} vehicles with counter-rotating rotors");
+    assert!(
+        worst <= RTOL,
+        "unsigned: worst N-E vs r-E-L block error {worst:e}"
+    );
 }
 
 #[test]

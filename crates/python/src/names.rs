@@ -2,11 +2,11 @@
 //! Python lists none of its own: `MODELS` (the paper's three), `ALL_MODELS` (with `ne-quat`;
 //! `MODEL_ALIASES` covers all), `SCHEMES` (with
 //! `SCHEME_ALIASES` and `ORDERS`), `SEQUENCES`, `KERNELS`, `LAYOUTS`, `PRESETS`,
-//! `COMPENSATIONS`, `SCALINGS`; and the canonical name of a sequence or a gain scaling, for the
+//! `COMPENSATIONS`, `SCALINGS`, `GYROSCOPIC_SUMS`; and the canonical name of a sequence or a gain scaling, for the
 //! Python code that needs one outside a constructor (the MuJoCo plant, the MuJoCo margin).
 
 use fastrotor_dynamics::control::{Compensation, GainScaling};
-use fastrotor_dynamics::{layout, EulerSequence, Kernel, ModelKind, Scheme, Vehicle};
+use fastrotor_dynamics::{layout, EulerSequence, GyroscopicSum, Kernel, ModelKind, Scheme, Vehicle};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
@@ -47,6 +47,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("KERNELS", names(py, Kernel::ALL.map(Kernel::name))?)?;
     m.add("LAYOUTS", names(py, layout::NAMES)?)?;
     m.add("PRESETS", names(py, Vehicle::PRESETS)?)?;
+    m.add(
+        "GYROSCOPIC_SUMS",
+        names(py, GyroscopicSum::ALL.map(GyroscopicSum::name))?,
+    )?;
     m.add(
         "COMPENSATIONS",
         names(py, Compensation::ALL.map(Compensation::name))?,

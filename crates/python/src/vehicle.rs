@@ -4,7 +4,7 @@
 //! [`PyVehicleParams`]. Also here: layouts, the allocation matrix and the hover speed.
 
 use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
-use fastrotor_dynamics::{layout as layouts, Drag, Error, Motor, Rotor, Vehicle};
+use fastrotor_dynamics::{layout as layouts, Drag, Error, GyroscopicSum, Motor, Rotor, Vehicle};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
     PyReadonlyArray3, PyUntypedArrayMethods,
@@ -78,6 +78,8 @@ pub struct VehicleArgs<'py> {
     gravity: f64,
     motor: MotorArgs,
     drag: DragArgs,
+    /// `"signed"` or `"unsigned"`.
+    gyroscopic_sum: String,
 }
 
 impl VehicleArgs<'_> {
@@ -97,6 +99,7 @@ impl VehicleArgs<'_> {
             gravity: self.gravity,
             motor: self.motor.build(),
             drag: self.drag.build(),
+            gyroscopic_sum: self.gyroscopic_sum.parse().map_err(CoreError)?,
         };
         v.validate()?;
         Ok(v)
@@ -138,6 +141,8 @@ pub struct FleetArgs<'py> {
     rotor_inertia: PyReadonlyArray1<'py, f64>,
     /// (B,)
     gravity: PyReadonlyArray1<'py, f64>,
+    /// `"signed"` or `"unsigned"`, for the whole batch.
+    gyroscopic_sum: String,
 }
 
 impl FleetArgs<'_> {
@@ -176,6 +181,7 @@ impl FleetArgs<'_> {
         let b = contiguous(&self.k_drag, "k_drag")?;
         let jr = contiguous(&self.rotor_inertia, "rotor_inertia")?;
         let g = contiguous(&self.gravity, "gravity")?;
+        let gyroscopic_sum: GyroscopicSum = self.gyroscopic_sum.parse().map_err(CoreError)?;
         Ok((0..batch)
             .map(|i| Vehicle {
                 mass: mass[i],
@@ -192,6 +198,7 @@ impl FleetArgs<'_> {
                 gravity: g[i],
                 motor: Default::default(),
                 drag: Default::default(),
+                gyroscopic_sum,
             })
             .collect())
     }
@@ -273,6 +280,12 @@ impl PyVehicleParams {
     fn drag(&self) -> ([f64; 3], [f64; 3], [f64; 2]) {
         let d = self.inner.drag;
         (d.linear, d.parasitic, d.rotor)
+    }
+
+    /// The gyroscopic torque's rotor-speed sum, `"signed"` or `"unsigned"`.
+    #[getter]
+    fn gyroscopic_sum(&self) -> &'static str {
+        self.inner.gyroscopic_sum.name()
     }
 }
 

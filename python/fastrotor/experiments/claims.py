@@ -16,6 +16,7 @@ from ..metrics import BLOCKS
 from ..simulator import ORDERS
 from .labels import MODEL_LABELS, fmt, ms
 from .open_loop import SLOPE_POINTS
+from .paper_hypothesis import SIGNED_BEYOND, UNSIGNED_WITHIN
 
 #: The pass thresholds, in one place (the claims' words quote them).
 TABLE1_MIN_ORDERS = 3
@@ -367,6 +368,59 @@ def _continuous_claims(cl: dict[str, Any]) -> list[Claim]:
     ]
 
 
+def _paper_hypothesis_claims(ph: dict[str, Any], fits: dict[str, Any]) -> list[Claim]:
+    """The hypothesis of issue 16, judged on the fitted vehicles (:mod:`.paper_hypothesis`)."""
+    def worst(ratios: dict[str, Any]) -> tuple[float, str]:
+        cells = [
+            (max(r, 1 / r), f"{MODEL_LABELS[m]} {b} at {ms(dt)} ms")
+            for dt, tab in ratios.items()
+            for m, blocks in tab.items()
+            for b, r in blocks.items()
+        ]
+        return max(cells)
+
+    out = []
+    if "unsigned" in ph:
+        w, where = worst(ph["unsigned"]["ratio_to_paper"]["model_vs_model"])
+        out.append(
+            Claim(
+                "paper_hypothesis_unsigned",
+                "With the unsigned gyroscopic sum (rotor momenta adding), a physical vehicle fitted to Table 1 reproduces "
+                f"all 16 Table 1-2 numbers within {100 * (UNSIGNED_WITHIN - 1):.0f}% (Table 2 predicted, not fitted)",
+                w <= UNSIGNED_WITHIN,
+                f"worst cell {w:.3g}x off ({where}); fit {fits['unsigned']['wall_time_s']:.1f} s",
+                {"worst_factor": w, "worst_cell": where},
+            )
+        )
+        mb = ph["unsigned"]["ratio_to_paper"]["multibody"]
+        if mb:
+            w, where = worst({dt: {"el": tab["el"]} for dt, tab in mb.items()})
+            out.append(
+                Claim(
+                    "paper_hypothesis_multibody_el",
+                    "With the unsigned sum, the same vehicle predicts E-L's rows of the multibody tables "
+                    f"({', '.join(ms(d) + ' ms' for d in mb)}) within {100 * (UNSIGNED_WITHIN - 1):.0f}%",
+                    w <= UNSIGNED_WITHIN,
+                    f"worst cell {w:.3g}x off ({where})",
+                    {"worst_factor": w, "worst_cell": where},
+                )
+            )
+    if "signed" in ph:
+        w, where = worst({"0.01": ph["signed"]["ratio_to_paper"]["model_vs_model"]["0.01"]})
+        f = fits["signed"]
+        out.append(
+            Claim(
+                "paper_hypothesis_signed",
+                f"With the signed sum (physics), no physical vehicle the same search finds ({f['search']} screened, "
+                f"{f['restarts']} local fits) comes within {SIGNED_BEYOND:g}x of all 8 Table 1 numbers",
+                w > SIGNED_BEYOND,
+                f"best fit's worst cell {w:.3g}x off ({where})",
+                {"worst_factor": w, "worst_cell": where},
+            )
+        )
+    return out
+
+
 def claims(results: dict[str, Any]) -> list[Claim]:
     """Every claim the results allow (parts not run are left out), in the report's order."""
     out = _model_vs_model_claims(results["model_vs_model"])
@@ -388,5 +442,7 @@ def claims(results: dict[str, Any]) -> list[Claim]:
         )
     if results.get("rotor_acceleration"):
         out.append(_rotor_acceleration_claims(results["rotor_acceleration"]))
+    if results.get("paper_hypothesis"):
+        out += _paper_hypothesis_claims(results["paper_hypothesis"], results["paper_hypothesis_fit"])
     out += control_claims(results.get("control") or {})
     return out

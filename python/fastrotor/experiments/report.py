@@ -500,6 +500,86 @@ def _control_section(ctl: dict[str, Any]) -> list[str]:
     return lines
 
 
+# ------------------------------------------------------------ the paper's absolute numbers
+
+_PARAM_LABELS = {
+    "inertia.xx=inertia.yy": "J_xx = J_yy [kg m^2]",
+    "inertia.zz": "J_zz [kg m^2]",
+    "arm_length": "arm l [m]",
+    "k_drag": "b [N m s^2]",
+    "rotor_inertia": "Jr [kg m^2]",
+    "k_thrust": "k [N s^2]",
+}
+_TABLE_TITLES = {
+    ("model_vs_model", "0.01"): "Table 1 (10 ms, fitted)",
+    ("model_vs_model", "0.001"): "Table 2 (1 ms, predicted)",
+    ("multibody", "0.01"): "Table 3 (against MuJoCo, 10 ms, predicted)",
+    ("multibody", "0.001"): "Table 4 (against MuJoCo, 1 ms, predicted)",
+}
+
+
+def paper_hypothesis_text(ph: dict[str, Any], fits: dict[str, Any]) -> str:
+    """What was fitted and what came out, from the numbers."""
+    u, sg = fits["unsigned"], fits["signed"]
+    worst = {
+        v: max(max(r, 1 / r) for t in ph[v]["ratio_to_paper"]["model_vs_model"].values() for m in t.values() for r in m.values())
+        for v in ph
+    }
+    return (
+        "**The paper's absolute numbers, as a hypothesis.** The paper publishes no vehicle, and the reconstructed preset "
+        "misses its absolute errors. Here a vehicle is fitted to the eight numbers of Table 1 alone, once with the "
+        "gyroscopic torque's rotor-speed sum signed (`M_g = -Jr (omega x e3) sum s_i u_i`, the physics: counter-rotating "
+        "rotors cancel) and once unsigned (`sum u_i`: the rotor momenta adding, the yaw drag torque keeping its signs; "
+        "docs/design.md section 7). Start: Luukkonen's airframe (m 0.468 kg, J diag(4.856e-3, 4.856e-3, 8.801e-3) kg m^2, "
+        "l 0.225 m, Jr 3.357e-5 kg m^2) with k for hover at 476 rad/s and b scaled with it; fitted: "
+        + ", ".join(_PARAM_LABELS.get(p, p).split(" [")[0] for p in u["params"])
+        + f"; constraints: the physical ones only (J positive with J_zz <= J_xx + J_yy, b and Jr >= 0, k within "
+        f"{u['k_range'][0]:g}-{u['k_range'][1]:g}x its hover value); {u['search']} candidates screened, then "
+        f"{u['restarts']} local least-squares fits on log ratios, every candidate and Jacobian column one vehicle of a "
+        f"batched rollout. The fits took {u['wall_time_s']:.1f} s (unsigned, {u['evaluations']} vehicles simulated) "
+        f"and {sg['wall_time_s']:.1f} s (signed, {sg['evaluations']}). Unsigned: the worst of the 16 Table 1-2 numbers "
+        f"is off by {worst['unsigned']:.3g}x (J_zz / (J_xx + J_yy) = {u['inertia_flatness']:.3f}, hover at "
+        f"{u['hover_speed']:.1f} rad/s). Signed: by {worst['signed']:.3g}x (worst Table 1 cell {sg['worst_table1_ratio']:.3g}x). "
+        "Tables 2-4 are predictions of the Table 1 fit, not fitted. Against MuJoCo, N-E and r-E-L measure the multibody "
+        "engine's own integration error (MuJoCo here, Simscape in the paper), so their cells compare two engines rather "
+        "than the hypothesis; E-L's cells are dominated by its model error."
+    )
+
+
+def _paper_hypothesis_section(ph: dict[str, Any], fits: dict[str, Any]) -> list[str]:
+    variants = [v for v in ("unsigned", "signed") if v in ph]
+    lines = ["", "## The paper's absolute numbers", "", paper_hypothesis_text(ph, fits), ""]
+    lines += [
+        "| parameter | start | " + " | ".join(f"{v} fit | moved" for v in variants) + " |",
+        "|---|---:|" + "---:|---:|" * len(variants),
+    ]
+    for p in fits[variants[0]]["params"]:
+        row = f"| {_PARAM_LABELS.get(p, p)} | {fits[variants[0]]['start'][p]:.4g} |"
+        for v in variants:
+            moved = fits[v]["moved"][p]
+            row += f" {fits[v]['values'][p]:.4g} | {'n/a' if moved is None else f'{moved:.3g}x'} |"
+        lines.append(row)
+    for table in ("model_vs_model", "multibody"):
+        for dt in ("0.01", "0.001"):
+            if not all(dt in ph[v][table] for v in variants):
+                continue
+            pub = PUBLISHED[table][dt]
+            lines += [
+                "",
+                f"{_TABLE_TITLES[(table, dt)]}:",
+                "",
+                "| model | block | paper | " + " | ".join(f"{v} | ratio" for v in variants) + " |",
+                "|---|---|---:|" + "---:|---:|" * len(variants),
+            ]
+            for m in pub:
+                for b in BLOCKS:
+                    row = f"| {MODEL_LABELS[m]} | {BLOCK_LABELS[b]} | {fmt(pub[m][b])} |"
+                    for v in variants:
+                        row += f" {fmt(ph[v][table][dt][m][b])} | {ph[v]['ratio_to_paper'][table][dt][m][b]:.3g} |"
+                    lines.append(row)
+    return lines
+
+
 def report_markdown(r: dict[str, Any]) -> str:
     """report.md for the results of :func:`.reproduce.reproduce` (with ``claims`` and
     ``figures`` filled in)."""
@@ -527,6 +607,8 @@ def report_markdown(r: dict[str, Any]) -> str:
         lines += _multibody_section(r)
     if r.get("rotor_acceleration"):
         lines += _rotor_acceleration_section(r["rotor_acceleration"], r["vehicle"])
+    if r.get("paper_hypothesis"):
+        lines += _paper_hypothesis_section(r["paper_hypothesis"], r["paper_hypothesis_fit"])
     if r.get("control"):
         lines += _control_section(r["control"])
     if r.get("figures"):

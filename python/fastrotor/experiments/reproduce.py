@@ -17,12 +17,12 @@ from typing import Any, Callable
 from .. import __version__
 from ..simulator import SCHEMES
 from ..vehicle import Vehicle
-from . import closed_loop, figures, open_loop, report, require
+from . import closed_loop, figures, open_loop, paper_hypothesis, report, require
 from .claims import claims, control_claims
 from .scenario import DURATION, PUBLISHED, STEPS_S
 
 #: The parts of a reproduction, in the order they run.
-PARTS = ("model_vs_model", "step_study", "multibody", "rotor_acceleration", "control")
+PARTS = ("model_vs_model", "step_study", "multibody", "rotor_acceleration", "paper_hypothesis", "control")
 
 
 class _Progress:
@@ -98,6 +98,11 @@ def reproduce(
     bar.update()
     results["rotor_acceleration"] = open_loop.rotor_acceleration(s)
     results["rotor_speed_deviation"]["rotor_acceleration"] = results["rotor_acceleration"]["rotor_speed_deviation"]
+    bar.update()
+    # The paper's absolute numbers (issue 16): fitted vehicles of its own, whatever the preset.
+    results["paper_hypothesis"], results["paper_hypothesis_fit"] = paper_hypothesis.run(
+        quick=quick, substeps=s.substeps, progress=bar.say
+    )
     bar.update()
     control_runs = None
     if control:

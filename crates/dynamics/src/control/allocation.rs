@@ -137,7 +137,13 @@ impl Allocator {
         Ok(Self {
             columns,
             pinv,
-            spins: vehicle.rotors.iter().map(|r| r.spin).collect(),
+            // Each rotor's sign in Omega_r (docs/design.md section 2; all +1 under the unsigned
+            // gyroscopic sum): what the gyroscopic compensation needs.
+            spins: vehicle
+                .rotors
+                .iter()
+                .map(|r| vehicle.gyroscopic_sum.sign(r.spin))
+                .collect(),
             limits,
         })
     }
@@ -152,7 +158,7 @@ impl Allocator {
         self.limits
     }
 
-    /// The rotor spins `s_i`.
+    /// Each rotor's sign in `Omega_r`: its spin `s_i`, or `+1` under the unsigned gyroscopic sum.
     pub fn spins(&self) -> &[f64] {
         &self.spins
     }
@@ -203,7 +209,8 @@ impl Allocator {
         (t, m)
     }
 
-    /// `Omega_r = sum s_i u_i`, rad/s (drives the gyroscopic torque).
+    /// `Omega_r = sum s_i u_i` (`sum u_i` under the unsigned gyroscopic sum), rad/s (drives the
+    /// gyroscopic torque).
     #[inline]
     pub fn spin_sum(&self, u: &[f64]) -> f64 {
         self.spins.iter().zip(u).map(|(s, ui)| s * ui).sum()

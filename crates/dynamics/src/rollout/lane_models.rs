@@ -52,10 +52,7 @@ impl<L: Lane> VehicleLanes<L> {
     /// lane's vehicle has the same number of rotors.
     pub fn new<'a>(vehicle: impl Fn(usize) -> (&'a RigidBody, &'a Vehicle)) -> Self {
         let n = vehicle(0).1.n_rotors();
-        let column = |l: usize, i: usize| {
-            let v = vehicle(l).1;
-            RotorColumn::new(v.k_thrust, v.k_drag, &v.rotors[i])
-        };
+        let column = |l: usize, i: usize| RotorColumn::of(vehicle(l).1, i);
         Self {
             inv_mass: L::from_fn(|l| 1.0 / vehicle(l).0.mass),
             gravity: L::from_fn(|l| vehicle(l).0.gravity),

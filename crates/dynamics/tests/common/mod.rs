@@ -84,6 +84,7 @@ pub fn random_vehicle(rng: &mut ChaCha8Rng) -> Vehicle {
         gravity: 9.81,
         motor: Default::default(),
         drag: Default::default(),
+        gyroscopic_sum: Default::default(),
     }
 }
 
@@ -135,6 +136,7 @@ pub fn random_skewed_vehicle(rng: &mut ChaCha8Rng) -> Vehicle {
         gravity: 9.81,
         motor: Default::default(),
         drag: Default::default(),
+        gyroscopic_sum: Default::default(),
     };
     let off_diagonal = (v.inertia - Matrix3::from_diagonal(&v.inertia.diagonal())).amax();
     assert!(
