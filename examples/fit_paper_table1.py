@@ -2,10 +2,14 @@
 scenario) under physical constraints, starting from Luukkonen's airframe, and print how close
 it gets, the fitted parameters, Table 2 (1 ms) predicted with them, and the run time.
 
-    python examples/fit_paper_table1.py [--search 2048] [--restarts 8] [--simulator-option KEY=VALUE ...]
+    python examples/fit_paper_table1.py [--gyroscopic-sum unsigned] [--search 2048] [--restarts 8]
+                                        [--constraints physical] [--simulator-option KEY=VALUE ...]
 
-Today's model has the signed gyroscopic sum (docs/design.md section 2); further Simulator switches
-(e.g. the unsigned-sum variant once it exists) are passed with --simulator-option.
+``--gyroscopic-sum`` picks the rotor-speed sum of the gyroscopic torque (docs/design.md sections 2
+and 7): ``signed`` (physics, default) or ``unsigned`` (the rotor momenta adding, the variant the
+paper's numbers point to; ``fastrotor reproduce`` runs both in its section "The paper's absolute
+numbers", :mod:`fastrotor.experiments.paper_hypothesis`). Further Simulator switches are passed
+with --simulator-option.
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ def main() -> None:
     ap.add_argument("--search", type=int, default=2048, help="candidates screened before the local fits")
     ap.add_argument("--restarts", type=int, default=8, help="local fits (from Luukkonen + the best screened)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--gyroscopic-sum", choices=fr.GYROSCOPIC_SUMS, default="signed", help="the vehicle's gyroscopic rotor-speed sum"
+    )
     ap.add_argument("--search-factor", type=float, default=4.0, help="search within this factor of the start where unbounded")
     ap.add_argument(
         "--constraints",
@@ -44,7 +51,9 @@ def main() -> None:
 
     luukkonen = fr.Vehicle.preset("luukkonen")
     k_hover = luukkonen.mass * luukkonen.gravity / (4 * 476.0**2)  # the paper's inputs hover at 476 rad/s
-    start = luukkonen.replace(k_thrust=k_hover, k_drag=luukkonen.k_drag * k_hover / luukkonen.k_thrust)
+    start = luukkonen.replace(
+        k_thrust=k_hover, k_drag=luukkonen.k_drag * k_hover / luukkonen.k_thrust, gyroscopic_sum=args.gyroscopic_sum
+    )
     params = [("inertia.xx", "inertia.yy"), "inertia.zz", "arm_length", "k_drag", "rotor_inertia", "k_thrust"]
     # Physical constraints (mass, k > 0, b, Jr >= 0, J_zz <= 2 J_xx: the parametrization) and a
     # plausible airframe: J_xx within 5x of Luukkonen's, arm 0.1-0.5 m, b/k below 0.1 m,
@@ -80,7 +89,10 @@ def main() -> None:
         m: {b: table2[m][b] / PUBLISHED["model_vs_model"]["0.001"][m][b] for b in fr.BLOCKS} for m in ("el", "rel")
     }
 
-    print(f"simulator options: {options or 'none (signed gyroscopic sum)'}; constraints: {args.constraints} {bounds}")
+    print(
+        f"gyroscopic sum: {args.gyroscopic_sum}; simulator options: {options or 'none'}; "
+        f"constraints: {args.constraints} {bounds}"
+    )
     print(fit.summary())
     print(f"fit wall time {elapsed:.1f} s ({fit.searched} screened, {len(fit.local_fits)} local fits)")
     print("local fits (start cost -> final cost):", [(round(a, 3), round(b, 3)) for _, a, b in fit.local_fits])
@@ -95,6 +107,7 @@ def main() -> None:
         with open(args.json, "w") as fh:
             json.dump(
                 {
+                    "gyroscopic_sum": args.gyroscopic_sum,
                     "options": options,
                     "bounds": bounds,
                     "values": fit.values,

@@ -291,7 +291,8 @@ def test_search_is_seeded_and_restarts_are_reported():
     b = identify.fit_trajectories(sim, np.zeros(12), EXCITING, q, ["mass", "inertia.zz"], **kw)
     assert a.values == b.values and a.local_fits == b.local_fits
     assert a.searched == 32 and len(a.local_fits) == 3
-    assert a.local_fits[0][1] <= a.local_fits[1][1] <= a.local_fits[2][1]  # the lowest-cost starts, in order
+    assert a.local_fits[0][0] == a.start  # the start is always refined first
+    assert a.local_fits[1][1] <= a.local_fits[2][1]  # then the lowest-cost screened points, in order
     assert min(f[2] for f in a.local_fits) == a.cost
     assert a.evaluations >= 32
     assert a.values["mass"] == pytest.approx(TRUE.mass, rel=1e-7)

@@ -6,15 +6,19 @@ which vehicle *would* give the paper's numbers, for each rotor-speed sum of the 
 (:attr:`fastrotor.Vehicle.gyroscopic_sum`, docs/design.md section 7):
 
 1. **Fit.** From Luukkonen's (2011) airframe with ``k`` scaled so that the paper's inputs hover
-   (476 rad/s) and ``b`` scaled with it (:func:`start_vehicle`), fit the six parameters
-   :data:`PARAMS` (``J_xx = J_yy``, ``J_zz``, arm ``l``, ``b``, ``Jr``, ``k``; the mass stays
-   Luukkonen's: only ``k / m`` matters) to the paper's Table 1 (E-L and r-E-L against N-E,
-   10 ms, ``ode3``, 60 s: eight numbers) with :func:`fastrotor.identify.fit_tables` under the
-   physical constraints only: ``J`` positive with ``J_zz <= J_xx + J_yy`` (the parametrization),
-   ``b, Jr >= 0`` and the hover speed within about 5% of 476 rad/s (:data:`K_RANGE`). Every
-   candidate of the search and every Jacobian column is one vehicle of a batched
-   per-trajectory-vehicle rollout. The same fit (start, parameters, constraints, search) is run
-   for both sums.
+   (476 rad/s) and ``b`` scaled with it (:func:`start_vehicle`), fit the five parameters
+   :data:`PARAMS` (``J_zz``, arm ``l``, ``b``, ``Jr``, ``k``) to the paper's Table 1 (E-L and
+   r-E-L against N-E, 10 ms, ``ode3``, 60 s: eight numbers) with
+   :func:`fastrotor.identify.fit_tables` under the physical constraints only: ``J`` positive with
+   ``J_zz <= J_xx + J_yy`` (the parametrization), ``b, Jr >= 0`` and the hover speed within
+   about 5% of 476 rad/s (:data:`K_RANGE`). ``J_xx = J_yy`` stays Luukkonen's and so does the
+   mass, because the tables cannot see them: scaling ``J``, ``l``, ``b`` and ``Jr`` by one
+   factor scales every torque and every inertia alike and leaves all three models' motion, hence
+   every table, unchanged (only ``l / J``, ``b / J``, ``Jr / J``, ``J_zz / J_xx`` and ``k / m``
+   are seen; tested), so ``J_xx`` sets the scale at the airframe's. Every candidate of the
+   search and every Jacobian column is one vehicle of a batched per-trajectory-vehicle rollout;
+   the local fits start from the start vehicle and from the best screened candidates. The same
+   fit (start, parameters, constraints, search) is run for both sums.
 2. **Predict, no refitting.** With each fitted vehicle: Table 2 (1 ms) and Tables 3-4 (N-E, E-L
    and r-E-L against MuJoCo at 10 ms and 1 ms, as :func:`.open_loop.multibody` runs them: MuJoCo
    with ``substeps`` RK4 steps per sample; the MuJoCo plant follows the vehicle's sum, its
@@ -48,12 +52,15 @@ from .scenario import DURATION, PUBLISHED, STEPS_S, dt_key, rmse_against_ne, run
 VARIANTS = ("unsigned", "signed")
 #: The hover speed of the paper's inputs, rad/s.
 HOVER_SPEED = 476.0
-#: The fitted parameters (``J_xx`` and ``J_yy`` tied).
-PARAMS: list[Any] = [("inertia.xx", "inertia.yy"), "inertia.zz", "arm_length", "k_drag", "rotor_inertia", "k_thrust"]
+#: The fitted parameters (``J_xx = J_yy`` held: the tables' free scale, see the module docstring).
+PARAMS: list[Any] = ["inertia.zz", "arm_length", "k_drag", "rotor_inertia", "k_thrust"]
 #: Bounds of ``k`` as factors of the hover value at 476 rad/s (hover within about 5%).
 K_RANGE = (0.9, 1.1)
-#: The global stage of the fit: candidates screened and local fits (full run, ``--quick``).
-SEARCH = {"full": (256, 4), "quick": (64, 2)}
+#: The global stage of the fit: candidates screened and local fits, the first from the start
+#: (full run, ``--quick``).
+SEARCH = {"full": (64, 3), "quick": (16, 2)}
+#: Trust-region steps per local fit (``least_squares``'s ``max_nfev``).
+MAX_EVALUATIONS = 30
 #: The screening's range where a parameter is unbounded: within this factor of the start.
 SEARCH_FACTOR = 4.0
 #: Seed of the screening.
@@ -99,6 +106,7 @@ def fit(variant: str, *, quick: bool = False, threads: int | None = None) -> tup
             restarts=restarts,
             search_factor=SEARCH_FACTOR,
             seed=SEED,
+            max_evaluations=MAX_EVALUATIONS,
             threads=threads,
         )
     wall = time.perf_counter() - t0

@@ -46,6 +46,9 @@ from ..simulator import VehicleBatch
 from ..vehicle import Vehicle
 
 POSITIVE, NONNEGATIVE, REAL = "positive", "nonnegative", "real"
+#: The smallest non-zero magnitude the core accepts for ``k_drag``, ``rotor_inertia``
+#: (``PHYSICAL_RANGE`` of ``crates/dynamics/src/vehicle.rs``): a fitted >= 0 value below it is 0.
+NONNEGATIVE_FLOOR = 1e-30
 
 _AXES = "xyz"
 _INERTIA_INDEX = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
@@ -587,6 +590,13 @@ class Parametrization:
         physical values ``theta`` (C, n_params), and which rows are valid vehicles (the others
         carry the base vehicle's values)."""
         c = theta.shape[0]
+        theta = np.array(theta, dtype=float)
+        for i, qs in enumerate(self.members):
+            if qs[0].kind == NONNEGATIVE:
+                # Below the core's physical range (a coordinate a rounding away from its bound 0):
+                # the value 0 it stands for, not an invalid vehicle.
+                col = theta[:, i]
+                col[(col > 0) & (col < NONNEGATIVE_FLOOR)] = 0.0
         touched = {q.field for qs in self.members for q in qs}
         fields = {f: np.array(np.broadcast_to(self.row[f], (c,) + self.row[f].shape)) for f in touched}
         for i, qs in enumerate(self.members):

@@ -140,22 +140,24 @@ class Counter:
 def _screen(
     param: Parametrization,
     evaluate: Callable[[np.ndarray], np.ndarray],
-    r_start: np.ndarray,
     n: int,
     keep: int,
     factor: float,
     seed: int,
 ) -> list[np.ndarray]:
-    """The ``keep`` lowest-cost points of the start and ``n`` candidates drawn uniformly
+    """The start, then the ``keep - 1`` lowest-cost of ``n`` candidates drawn uniformly
     (seeded) in the search box: each internal coordinate's bounds where both are finite, else
-    the start's neighbourhood (``Parametrization.search_box``) clipped to the bounds."""
+    the start's neighbourhood (``Parametrization.search_box``) clipped to the bounds. The start
+    is always refined: a low starting cost is a poor guide on a rugged cost (a screened point
+    below the start's cost may sit in a worse basin), so the global stage never does worse than
+    the local fit from the start."""
     lo, hi = param.search_box(factor)
-    z = np.concatenate([param.z_start[None], np.random.default_rng(seed).uniform(lo, hi, (n, lo.size))])
-    r = np.concatenate([r_start[None], evaluate(z[1:])])
+    z = np.random.default_rng(seed).uniform(lo, hi, (n, lo.size))
+    r = evaluate(z)
     with np.errstate(over="ignore", invalid="ignore"):
         cost = np.where(np.isfinite(r).all(axis=1), 0.5 * np.einsum("ij,ij->i", r, r), np.inf)
-    order = np.argsort(cost, kind="stable")[:keep]
-    return [z[i] for i in order if np.isfinite(cost[i])]
+    order = np.argsort(cost, kind="stable")[: keep - 1]
+    return [param.z_start] + [z[i] for i in order if np.isfinite(cost[i])]
 
 
 def solve(
@@ -263,10 +265,10 @@ def solve(
         )
     starts = [param.z_start]
     if search:
-        starts = _screen(param, evaluate, r0, search, restarts, search_factor, seed)
+        starts = _screen(param, evaluate, search, restarts, search_factor, seed)
     elif restarts > 1:
         raise ValueError(
-            f"restarts > 1 needs search > 0 (the restarts start from the best searched candidates), got restarts={restarts}"
+            f"restarts > 1 needs search > 0 (the restarts beyond the first start from the best searched candidates), got restarts={restarts}"
         )
     fits = [
         least_squares(

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks
-from ..metrics import BLOCKS, block_rmse
+from ..metrics import BLOCKS
 from ..simulator import MODELS, Simulator, Sinusoid, VehicleBatch
 from ..vehicle import Vehicle
 from .parameters import Parametrization
@@ -104,12 +104,19 @@ class _Scenario:
             )
             for m in self.models:
                 traj = sims[m].rollout(q0, self.u, self.steps[dt], vehicles=batch, on_error="nan", threads=self.threads)
-                with np.errstate(over="ignore", invalid="ignore"):  # a diverging candidate: inf or NaN
-                    rows = [block_rmse(traj[i], ref[i]) for i in range(c)]
-                out[(dt, m)] = {b: np.array([r[b] for r in rows]) for b in BLOCKS}
+                out[(dt, m)] = _batch_block_rmse(traj, ref)
             self.counter.rollouts += 1 + len(self.models)
             self.counter.trajectories += c * (1 + len(self.models))
         return out
+
+
+def _batch_block_rmse(a: np.ndarray, b: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`fastrotor.block_rmse` of each pair of trajectories ``a[i]``, ``b[i]`` (C, N, 12),
+    as (C,) arrays: NaN where either trajectory failed (``on_error="nan"``), inf where one
+    diverged past overflow (a candidate's residual is then non-finite, which the fit rejects)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = a - b
+        return {k: np.sqrt(np.mean(np.sum(d[:, :, s] * d[:, :, s], axis=2), axis=1)) for k, s in BLOCKS.items()}
 
 
 def _nested(values: dict[tuple[str, str], dict[str, np.ndarray]], pick: Any) -> dict[str, dict[str, dict[str, Any]]]:

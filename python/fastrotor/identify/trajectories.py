@@ -355,8 +355,8 @@ def fit_trajectories(
         candidates drawn uniformly (seeded by ``seed``) in the bounds where they are finite, else
         within ``search_factor`` of the start (log coordinates) or ``(search_factor - 1)`` times
         the start's magnitude (scaled ones), all simulated in batches; local fits then start
-        from the ``restarts`` lowest-cost points among ``x0`` and the candidates; the best fit
-        is returned (``local_fits`` lists them all).
+        from ``x0`` and from the ``restarts - 1`` lowest-cost candidates; the best fit is
+        returned (``local_fits`` lists them all, the one from ``x0`` first).
     threads : rollout threads.
 
     Every residual or Jacobian evaluation simulates all its candidates (and all flights) as
