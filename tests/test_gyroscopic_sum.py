@@ -30,7 +30,9 @@ def test_default_names_and_validation():
     with pytest.raises(TypeError, match=r"gyroscopic_sum must be one of \['signed', 'unsigned'\].*got int 1"):
         luukkonen(1)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="gyroscopic_sum"):
-        VehicleBatch.around(luukkonen(), 2).__class__(**{**VehicleBatch.around(luukkonen(), 2).fields(), "gyroscopic_sum": "x"})
+        VehicleBatch.around(luukkonen(), 2).__class__(
+            **{**VehicleBatch.around(luukkonen(), 2).fields(), "gyroscopic_sum": "x"}
+        )
 
 
 def test_files_and_dicts_round_trip(tmp_path):
@@ -154,7 +156,9 @@ def test_unsigned_mujoco_rotor_acceleration_reaction():
     r = MujocoPlant(v, dt=dt).rollout(np.zeros(12), sine(t_mid))
     yaw = {}
     for ra in (True, False):
-        q = fr.Simulator(v, model="ne", scheme="ode4", dt=dt, rotor_acceleration=ra).rollout(np.zeros(12), sine, steps=n)
+        q = fr.Simulator(v, model="ne", scheme="ode4", dt=dt, rotor_acceleration=ra).rollout(
+            np.zeros(12), sine, steps=n
+        )
         yaw[ra] = q[:, 11]
     effect = np.max(np.abs(yaw[True] - yaw[False]))
     assert effect > 1e-2
@@ -162,15 +166,21 @@ def test_unsigned_mujoco_rotor_acceleration_reaction():
 
 
 def test_closed_loop_plant_follows_it():
-    """The Rust closed-loop plant takes the vehicle's sum (and the controller's compensation
-    uses the same sum): hover with an attitude offset, signed and unsigned plants differ."""
-    out = {}
+    """The closed-loop plants take the vehicle's sum (the Rust plant and its controller's
+    gyroscopic compensation through the vehicle, the MuJoCo plant through its hinges): a hover
+    recovering from an attitude and rate offset differs between the signed and unsigned vehicle."""
+    from fastrotor.control import Hover
+
     gains = fr.Gains.triple_pole(position=1.0, attitude=10.0, yaw=1.5)
+    q0 = np.zeros(12)
+    q0[3:6] = [0.05, -0.05, 0.05]
+    q0[9:12] = [1.0, -1.0, 0.5]
+    out = {}
     for g in ("signed", "unsigned"):
         for plant in ("ne", "mujoco"):
             loop = fr.ClosedLoop(luukkonen(g), plant=plant, compensation="rel", dt=1e-3, control_every=2)
-            res = loop.run(np.zeros(12), fr.Helix(radius=1.0, rate=1.0, climb=0.1), gains, duration=2.0)
-            assert res.q is not None
+            res = loop.run(q0, Hover(position=[0.0, 0.0, 0.0]), gains, duration=1.0)
+            assert res.q is not None and res.status == "bounded", (g, plant, res.status)
             out[g, plant] = np.asarray(res.q)
     for plant in ("ne", "mujoco"):
-        assert np.max(np.abs(out["signed", plant] - out["unsigned", plant])) > 1e-6, plant
+        assert np.max(np.abs(out["signed", plant] - out["unsigned", plant])) > 1e-5, plant

@@ -28,19 +28,54 @@ def test_start_vehicle_is_luukkonen_hovering_at_476():
         assert v.mass == lk.mass and np.array_equal(v.inertia, lk.inertia) and v.rotor_inertia == lk.rotor_inertia
 
 
+@pytest.mark.parametrize("gyroscopic_sum", ph.VARIANTS)
+def test_tables_cannot_see_a_common_scale_of_j_l_b_and_jr(gyroscopic_sum):
+    """Why J_xx is held: scaling J, the arm, b and Jr by one factor scales every torque and
+    inertia alike, so the motion, and every table, is unchanged (to round-off); the same
+    change to J alone is not."""
+    from fastrotor import identify
+
+    v = ph.start_vehicle(gyroscopic_sum)
+    lam = 3.0
+    scaled = v.replace(
+        inertia=lam * v.inertia,
+        rotors=fr.layout("quad_plus", lam * 0.225, [1, -1, 1, -1]),
+        k_drag=lam * v.k_drag,
+        rotor_inertia=lam * v.rotor_inertia,
+    )
+    a, b = (identify.error_tables(x, (0.01,), duration=20.0)["0.01"] for x in (v, scaled))
+    c = identify.error_tables(v.replace(inertia=lam * v.inertia), (0.01,), duration=20.0)["0.01"]
+    for m in ("el", "rel"):
+        for blk in BLOCKS:
+            assert b[m][blk] == pytest.approx(a[m][blk], rel=1e-6), (m, blk)
+    assert any(abs(c[m][blk] / a[m][blk] - 1) > 0.1 for m in ("el", "rel") for blk in BLOCKS)
+
+
 def _synthetic(factor: dict[str, float]) -> tuple[dict, dict]:
     """Results whose every cell is ``factor[variant]`` times the paper's (no simulation)."""
     out, fits = {}, {}
     for v, f in factor.items():
-        mvm = {dt: {"ne": dict.fromkeys(BLOCKS, 0.0), **{m: {b: f * x for b, x in t.items()} for m, t in tab.items()}}
-               for dt, tab in PUBLISHED["model_vs_model"].items()}
-        mb = {dt: {m: {b: f * x for b, x in t.items()} for m, t in tab.items()} for dt, tab in PUBLISHED["multibody"].items()}
+        mvm = {
+            dt: {"ne": dict.fromkeys(BLOCKS, 0.0), **{m: {b: f * x for b, x in t.items()} for m, t in tab.items()}}
+            for dt, tab in PUBLISHED["model_vs_model"].items()
+        }
+        mb = {
+            dt: {m: {b: f * x for b, x in t.items()} for m, t in tab.items()}
+            for dt, tab in PUBLISHED["multibody"].items()
+        }
         ratio = {
-            "model_vs_model": {dt: {m: dict.fromkeys(BLOCKS, f) for m in tab} for dt, tab in PUBLISHED["model_vs_model"].items()},
+            "model_vs_model": {
+                dt: {m: dict.fromkeys(BLOCKS, f) for m in tab} for dt, tab in PUBLISHED["model_vs_model"].items()
+            },
             "multibody": {dt: {m: dict.fromkeys(BLOCKS, f) for m in tab} for dt, tab in PUBLISHED["multibody"].items()},
         }
-        out[v] = {"vehicle": ph.start_vehicle(v).to_dict(), "model_vs_model": mvm, "multibody": mb, "ratio_to_paper": ratio}
-        labels = ["inertia.xx=inertia.yy", "inertia.zz", "arm_length", "k_drag", "rotor_inertia", "k_thrust"]
+        out[v] = {
+            "vehicle": ph.start_vehicle(v).to_dict(),
+            "model_vs_model": mvm,
+            "multibody": mb,
+            "ratio_to_paper": ratio,
+        }
+        labels = ["inertia.zz", "arm_length", "k_drag", "rotor_inertia", "k_thrust"]
         fits[v] = {
             "params": labels,
             "start": dict.fromkeys(labels, 1.0),
@@ -58,11 +93,15 @@ def _synthetic(factor: dict[str, float]) -> tuple[dict, dict]:
     return out, fits
 
 
-@pytest.mark.parametrize(("unsigned", "signed", "verdicts"), [(1.1, 3.0, (True, True, True)), (1.3, 1.5, (False, False, False))])
+@pytest.mark.parametrize(
+    ("unsigned", "signed", "verdicts"), [(1.1, 3.0, (True, True, True)), (1.3, 1.5, (False, False, False))]
+)
 def test_claims_are_computed_from_the_ratios(unsigned, signed, verdicts):
     res, fits = _synthetic({"unsigned": unsigned, "signed": signed})
     got = {c.name: c for c in claims_mod._paper_hypothesis_claims(res, fits)}
-    assert [got[n].passed for n in ("paper_hypothesis_unsigned", "paper_hypothesis_multibody_el", "paper_hypothesis_signed")] == list(verdicts)
+    assert [
+        got[n].passed for n in ("paper_hypothesis_unsigned", "paper_hypothesis_multibody_el", "paper_hypothesis_signed")
+    ] == list(verdicts)
     assert got["paper_hypothesis_unsigned"].numbers["worst_factor"] == pytest.approx(unsigned)
     # One bad cell is enough to fail.
     res2 = copy.deepcopy(res)
@@ -93,7 +132,9 @@ def test_quick_run_computes_both_variants():
         for dt, tab in PUBLISHED["model_vs_model"].items():
             for m, blocks in tab.items():
                 for b, x in blocks.items():
-                    assert r["ratio_to_paper"]["model_vs_model"][dt][m][b] == pytest.approx(r["model_vs_model"][dt][m][b] / x)
+                    assert r["ratio_to_paper"]["model_vs_model"][dt][m][b] == pytest.approx(
+                        r["model_vs_model"][dt][m][b] / x
+                    )
         veh = fr.Vehicle(**{k: x for k, x in r["vehicle"].items() if k != "rotors"}, rotors=fr.layout("quad_plus", 0.2))
         j = np.diag(veh.inertia)
         assert j[2] <= (j[0] + j[1]) * (1 + 1e-12)  # physical

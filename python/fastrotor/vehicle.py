@@ -387,7 +387,9 @@ def gyroscopic_sum_name(value: Any) -> str:
     """``value`` as one of :data:`GYROSCOPIC_SUMS` (case-insensitive); a ``TypeError`` or
     ``ValueError`` naming ``gyroscopic_sum`` otherwise."""
     if not isinstance(value, str):
-        raise TypeError(f"gyroscopic_sum must be one of {list(GYROSCOPIC_SUMS)} (a str), got {type(value).__name__} {value!r}")
+        raise TypeError(
+            f"gyroscopic_sum must be one of {list(GYROSCOPIC_SUMS)} (a str), got {type(value).__name__} {value!r}"
+        )
     key = value.strip().lower()
     if key not in GYROSCOPIC_SUMS:
         raise ValueError(

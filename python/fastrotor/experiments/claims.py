@@ -370,6 +370,7 @@ def _continuous_claims(cl: dict[str, Any]) -> list[Claim]:
 
 def _paper_hypothesis_claims(ph: dict[str, Any], fits: dict[str, Any]) -> list[Claim]:
     """The hypothesis of issue 16, judged on the fitted vehicles (:mod:`.paper_hypothesis`)."""
+
     def worst(ratios: dict[str, Any]) -> tuple[float, str]:
         cells = [
             (max(r, 1 / r), f"{MODEL_LABELS[m]} {b} at {ms(dt)} ms")

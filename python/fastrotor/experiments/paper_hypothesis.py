@@ -31,7 +31,8 @@ Results: ``results["paper_hypothesis"][variant]`` for ``variant`` in :data:`VARI
 (Tables 1-2, N-E included as 0), ``multibody[dt][model][block]`` (Tables 3-4) and
 ``ratio_to_paper`` (``{"model_vs_model": {dt: {model: {block}}}, "multibody": ...}``); and
 ``results["paper_hypothesis_fit"][variant]``: the start and fitted parameter values, their
-ratio (``moved``), the fit's cost, work and wall time, the search settings.
+ratio (``moved``), the fit's cost, work and wall time, the search settings, and
+``multibody_error`` (why MuJoCo cannot build the fitted vehicle, or None).
 """
 
 from __future__ import annotations
@@ -151,19 +152,26 @@ def predict(
     duration: float = DURATION,
     multibody_dts: tuple[float, ...] = STEPS_S,
     progress: Callable[[str], None] = lambda _msg: None,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], str | None]:
     """Tables 1-4 of ``vehicle`` (the keys of ``paper_hypothesis[variant]``), with the ratio
-    of every cell to the paper's."""
+    of every cell to the paper's; and why MuJoCo cannot build the vehicle (its rotors' inertia
+    must fit inside the vehicle's: :func:`fastrotor.mujoco.build_mjcf`), None if it can. Such a
+    vehicle has no multibody cells (``multibody`` empty)."""
     mvm: dict[str, Any] = {}
     mb: dict[str, Any] = {}
+    unbuildable: str | None = None
     u = scenario_input()
     for dt in STEPS_S:
         progress(f"paper hypothesis ({vehicle.gyroscopic_sum}): models, dt = {dt} s")
         traj = run_models(vehicle, dt, scheme=scheme, duration=duration, sequence=sequence)
         mvm[dt_key(dt)] = rmse_against_ne(traj, MODELS)
-        if dt in multibody_dts:
+        if dt in multibody_dts and unbuildable is None:
             progress(f"paper hypothesis ({vehicle.gyroscopic_sum}): MuJoCo, dt = {dt} s")
-            ref, _ = mujoco_reference(vehicle, dt, duration, u, substeps, sequence)
+            try:
+                ref, _ = mujoco_reference(vehicle, dt, duration, u, substeps, sequence)
+            except ValueError as e:  # e.g. rotors holding more inertia than the vehicle has
+                unbuildable = str(e)
+                continue
             mb[dt_key(dt)] = {m: block_rmse(traj[m], ref) for m in MODELS}
     ratio = {
         "model_vs_model": {
@@ -176,7 +184,8 @@ def predict(
             if dt in mb
         },
     }
-    return {"vehicle": vehicle.to_dict(), "model_vs_model": mvm, "multibody": mb, "ratio_to_paper": ratio}
+    out = {"vehicle": vehicle.to_dict(), "model_vs_model": mvm, "multibody": mb, "ratio_to_paper": ratio}
+    return out, unbuildable
 
 
 def run(
@@ -195,7 +204,7 @@ def run(
     for variant in VARIANTS:
         progress(f"paper hypothesis ({variant}): fitting Table 1")
         vehicle, fits[variant] = fit(variant, quick=quick, threads=threads)
-        out[variant] = predict(
+        out[variant], fits[variant]["multibody_error"] = predict(
             vehicle, substeps=substeps, multibody_dts=STEPS_S[:1] if quick else STEPS_S, progress=progress
         )
     return out, fits

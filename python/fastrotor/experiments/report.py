@@ -522,7 +522,12 @@ def paper_hypothesis_text(ph: dict[str, Any], fits: dict[str, Any]) -> str:
     """What was fitted and what came out, from the numbers."""
     u, sg = fits["unsigned"], fits["signed"]
     worst = {
-        v: max(max(r, 1 / r) for t in ph[v]["ratio_to_paper"]["model_vs_model"].values() for m in t.values() for r in m.values())
+        v: max(
+            max(r, 1 / r)
+            for t in ph[v]["ratio_to_paper"]["model_vs_model"].values()
+            for m in t.values()
+            for r in m.values()
+        )
         for v in ph
     }
     return (
@@ -533,6 +538,8 @@ def paper_hypothesis_text(ph: dict[str, Any], fits: dict[str, Any]) -> str:
         "docs/design.md section 7). Start: Luukkonen's airframe (m 0.468 kg, J diag(4.856e-3, 4.856e-3, 8.801e-3) kg m^2, "
         "l 0.225 m, Jr 3.357e-5 kg m^2) with k for hover at 476 rad/s and b scaled with it; fitted: "
         + ", ".join(_PARAM_LABELS.get(p, p).split(" [")[0] for p in u["params"])
+        + " (J_xx = J_yy and m stay Luukkonen's: scaling J, l, b and Jr together leaves every table unchanged, "
+        "so the tables fix only l / J, b / J, Jr / J, J_zz / J_xx and k / m, and J_xx sets the scale)"
         + f"; constraints: the physical ones only (J positive with J_zz <= J_xx + J_yy, b and Jr >= 0, k within "
         f"{u['k_range'][0]:g}-{u['k_range'][1]:g}x its hover value); {u['search']} candidates screened, then "
         f"{u['restarts']} local least-squares fits on log ratios, every candidate and Jacobian column one vehicle of a "
@@ -561,22 +568,26 @@ def _paper_hypothesis_section(ph: dict[str, Any], fits: dict[str, Any]) -> list[
         lines.append(row)
     for table in ("model_vs_model", "multibody"):
         for dt in ("0.01", "0.001"):
-            if not all(dt in ph[v][table] for v in variants):
+            here = [v for v in variants if dt in ph[v][table]]
+            if not here:
                 continue
             pub = PUBLISHED[table][dt]
             lines += [
                 "",
                 f"{_TABLE_TITLES[(table, dt)]}:",
                 "",
-                "| model | block | paper | " + " | ".join(f"{v} | ratio" for v in variants) + " |",
-                "|---|---|---:|" + "---:|---:|" * len(variants),
+                "| model | block | paper | " + " | ".join(f"{v} | ratio" for v in here) + " |",
+                "|---|---|---:|" + "---:|---:|" * len(here),
             ]
             for m in pub:
                 for b in BLOCKS:
                     row = f"| {MODEL_LABELS[m]} | {BLOCK_LABELS[b]} | {fmt(pub[m][b])} |"
-                    for v in variants:
+                    for v in here:
                         row += f" {fmt(ph[v][table][dt][m][b])} | {ph[v]['ratio_to_paper'][table][dt][m][b]:.3g} |"
                     lines.append(row)
+    for v in variants:
+        if fits[v].get("multibody_error"):
+            lines += ["", f"MuJoCo cannot build the {v} fit, so it has no multibody cells: {fits[v]['multibody_error']}."]
     return lines
 
 
