@@ -211,7 +211,10 @@ def test_unsigned_gyroscopic_sum_keeps_rel_equal_to_ne(sequence):
             err = block_error(d, ref)
             assert err.max() <= RTOL, f"unsigned {model} vs numpy reference: {err.max():.3e}"
         other = simulators(signed, sequence, True, True)["rel"].derivative(q, u, u_dot)
-        assert np.min(np.max(np.abs(other[:, 9:] - rel[:, 9:]), axis=1)) > 0
+        if any(r.spin < 0 for r in veh.rotors):
+            assert np.min(np.max(np.abs(other[:, 9:] - rel[:, 9:]), axis=1)) > 0
+        else:  # all spins +1: the two sums are the same
+            np.testing.assert_array_equal(other, rel)
     assert worst <= RTOL, f"{sequence}: unsigned N-E vs r-E-L {worst:.3e}"
 
 
