@@ -28,7 +28,7 @@ def test_default_names_and_validation():
     with pytest.raises(ValueError, match=r"gyroscopic_sum must be 'signed' .* or 'unsigned' .*got 'absolute'"):
         luukkonen("absolute")
     with pytest.raises(TypeError, match=r"gyroscopic_sum must be one of \['signed', 'unsigned'\].*got int 1"):
-        luukkonen(1)  # type: ignore[arg-type]
+        luukkonen(1)
     with pytest.raises(ValueError, match="gyroscopic_sum"):
         VehicleBatch.around(luukkonen(), 2).__class__(
             **{**VehicleBatch.around(luukkonen(), 2).fields(), "gyroscopic_sum": "x"}

@@ -31,8 +31,10 @@ Results: ``results["paper_hypothesis"][variant]`` for ``variant`` in :data:`VARI
 (Tables 1-2, N-E included as 0), ``multibody[dt][model][block]`` (Tables 3-4) and
 ``ratio_to_paper`` (``{"model_vs_model": {dt: {model: {block}}}, "multibody": ...}``); and
 ``results["paper_hypothesis_fit"][variant]``: the start and fitted parameter values, their
-ratio (``moved``), the fit's cost, work and wall time, the search settings, and
-``multibody_error`` (why MuJoCo cannot build the fitted vehicle, or None).
+ratio (``moved``), the fit's cost, work and wall time, the search settings,
+``multibody_error`` (why MuJoCo cannot build the fitted vehicle, or None) and
+``multibody_rotor_acceleration[dt][model][block]`` (N-E and r-E-L against MuJoCo with the models'
+rotor-acceleration reaction on: under the unsigned sum the paper's inputs no longer cancel it).
 """
 
 from __future__ import annotations
@@ -152,13 +154,15 @@ def predict(
     duration: float = DURATION,
     multibody_dts: tuple[float, ...] = STEPS_S,
     progress: Callable[[str], None] = lambda _msg: None,
-) -> tuple[dict[str, Any], str | None]:
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Tables 1-4 of ``vehicle`` (the keys of ``paper_hypothesis[variant]``), with the ratio
-    of every cell to the paper's; and why MuJoCo cannot build the vehicle (its rotors' inertia
-    must fit inside the vehicle's: :func:`fastrotor.mujoco.build_mjcf`), None if it can. Such a
-    vehicle has no multibody cells (``multibody`` empty)."""
+    of every cell to the paper's; and ``{"multibody_error": why MuJoCo cannot build the vehicle
+    (its rotors' inertia must fit inside the vehicle's: :func:`fastrotor.mujoco.build_mjcf`) or
+    None, "multibody_rotor_acceleration": Tables 3-4's N-E and r-E-L rows with the models'
+    rotor-acceleration reaction on}``. A vehicle MuJoCo cannot build has no multibody cells."""
     mvm: dict[str, Any] = {}
     mb: dict[str, Any] = {}
+    mb_ra: dict[str, Any] = {}
     unbuildable: str | None = None
     u = scenario_input()
     for dt in STEPS_S:
@@ -173,6 +177,19 @@ def predict(
                 unbuildable = str(e)
                 continue
             mb[dt_key(dt)] = {m: block_rmse(traj[m], ref) for m in MODELS}
+            # The rotor-acceleration reaction, which MuJoCo always has (the paper's models, and
+            # ours by default, leave it out): on the paper's inputs sum s_i u_dot_i = 0, but
+            # sum u_dot_i = 0.2 cos t.
+            ra = run_models(
+                vehicle,
+                dt,
+                scheme=scheme,
+                duration=duration,
+                sequence=sequence,
+                rotor_acceleration=True,
+                models=("ne", "rel"),
+            )
+            mb_ra[dt_key(dt)] = {m: block_rmse(ra[m], ref) for m in ra}
     ratio = {
         "model_vs_model": {
             dt: {m: {b: mvm[dt][m][b] / pub[m][b] for b in BLOCKS} for m in pub}
@@ -185,7 +202,7 @@ def predict(
         },
     }
     out = {"vehicle": vehicle.to_dict(), "model_vs_model": mvm, "multibody": mb, "ratio_to_paper": ratio}
-    return out, unbuildable
+    return out, {"multibody_error": unbuildable, "multibody_rotor_acceleration": mb_ra}
 
 
 def run(
@@ -204,7 +221,8 @@ def run(
     for variant in VARIANTS:
         progress(f"paper hypothesis ({variant}): fitting Table 1")
         vehicle, fits[variant] = fit(variant, quick=quick, threads=threads)
-        out[variant], fits[variant]["multibody_error"] = predict(
+        out[variant], extra = predict(
             vehicle, substeps=substeps, multibody_dts=STEPS_S[:1] if quick else STEPS_S, progress=progress
         )
+        fits[variant].update(extra)
     return out, fits

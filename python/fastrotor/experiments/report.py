@@ -585,9 +585,32 @@ def _paper_hypothesis_section(ph: dict[str, Any], fits: dict[str, Any]) -> list[
                     for v in here:
                         row += f" {fmt(ph[v][table][dt][m][b])} | {ph[v]['ratio_to_paper'][table][dt][m][b]:.3g} |"
                     lines.append(row)
+    ra = fits.get("unsigned", {}).get("multibody_rotor_acceleration") or {}
+    if ra:
+        mb = ph["unsigned"]["multibody"]
+        lines += [
+            "",
+            "Under the unsigned sum the paper's inputs no longer cancel the rotor-acceleration reaction "
+            "(`sum u_dot_i = 0.2 cos t`, while `sum s_i u_dot_i = 0`); MuJoCo always has it, the models above (as the "
+            "paper's) leave it out. With it switched on in the models (`rotor_acceleration=True`), N-E and r-E-L "
+            "against MuJoCo, unsigned fit: "
+            + "; ".join(
+                f"{ms(dt)} ms {MODEL_LABELS[m]}: "
+                + ", ".join(
+                    f"{b} {fmt(ra[dt][m][b])} (off {fmt(mb[dt][m][b])}, paper {fmt(PUBLISHED['multibody'][dt][m][b])})"
+                    for b in BLOCKS
+                )
+                for dt in ra
+                for m in ra[dt]
+            )
+            + ".",
+        ]
     for v in variants:
         if fits[v].get("multibody_error"):
-            lines += ["", f"MuJoCo cannot build the {v} fit, so it has no multibody cells: {fits[v]['multibody_error']}."]
+            lines += [
+                "",
+                f"MuJoCo cannot build the {v} fit, so it has no multibody cells: {fits[v]['multibody_error']}.",
+            ]
     return lines
 
 
