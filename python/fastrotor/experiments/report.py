@@ -500,6 +500,120 @@ def _control_section(ctl: dict[str, Any]) -> list[str]:
     return lines
 
 
+# ------------------------------------------------------------ the paper's absolute numbers
+
+_PARAM_LABELS = {
+    "inertia.xx=inertia.yy": "J_xx = J_yy [kg m^2]",
+    "inertia.zz": "J_zz [kg m^2]",
+    "arm_length": "arm l [m]",
+    "k_drag": "b [N m s^2]",
+    "rotor_inertia": "Jr [kg m^2]",
+    "k_thrust": "k [N s^2]",
+}
+_TABLE_TITLES = {
+    ("model_vs_model", "0.01"): "Table 1 (10 ms, fitted)",
+    ("model_vs_model", "0.001"): "Table 2 (1 ms, predicted)",
+    ("multibody", "0.01"): "Table 3 (against MuJoCo, 10 ms, predicted)",
+    ("multibody", "0.001"): "Table 4 (against MuJoCo, 1 ms, predicted)",
+}
+
+
+def paper_hypothesis_text(ph: dict[str, Any], fits: dict[str, Any]) -> str:
+    """What was fitted and what came out, from the numbers."""
+    u, sg = fits["unsigned"], fits["signed"]
+    worst = {
+        v: max(
+            max(r, 1 / r)
+            for t in ph[v]["ratio_to_paper"]["model_vs_model"].values()
+            for m in t.values()
+            for r in m.values()
+        )
+        for v in ph
+    }
+    return (
+        "**The paper's absolute numbers, as a hypothesis.** The paper publishes no vehicle, and the reconstructed preset "
+        "misses its absolute errors. Here a vehicle is fitted to the eight numbers of Table 1 alone, once with the "
+        "gyroscopic torque's rotor-speed sum signed (`M_g = -Jr (omega x e3) sum s_i u_i`, the physics: counter-rotating "
+        "rotors cancel) and once unsigned (`sum u_i`: the rotor momenta adding, the yaw drag torque keeping its signs; "
+        "docs/design.md section 7). Start: Luukkonen's airframe (m 0.468 kg, J diag(4.856e-3, 4.856e-3, 8.801e-3) kg m^2, "
+        "l 0.225 m, Jr 3.357e-5 kg m^2) with k for hover at 476 rad/s and b scaled with it; fitted: "
+        + ", ".join(_PARAM_LABELS.get(p, p).split(" [")[0] for p in u["params"])
+        + " (J_xx = J_yy and m stay Luukkonen's: scaling J, l, b and Jr together leaves every table unchanged, "
+        "so the tables fix only l / J, b / J, Jr / J, J_zz / J_xx and k / m, and J_xx sets the scale)"
+        + f"; constraints: the physical ones only (J positive with J_zz <= J_xx + J_yy, b and Jr >= 0, k within "
+        f"{u['k_range'][0]:g}-{u['k_range'][1]:g}x its hover value); {u['search']} candidates screened, then "
+        f"{u['restarts']} local least-squares fits on log ratios, every candidate and Jacobian column one vehicle of a "
+        f"batched rollout. The fits took {u['wall_time_s']:.1f} s (unsigned, {u['evaluations']} vehicles simulated) "
+        f"and {sg['wall_time_s']:.1f} s (signed, {sg['evaluations']}). Unsigned: the worst of the 16 Table 1-2 numbers "
+        f"is off by {worst['unsigned']:.3g}x (J_zz / (J_xx + J_yy) = {u['inertia_flatness']:.3f}, hover at "
+        f"{u['hover_speed']:.1f} rad/s). Signed: by {worst['signed']:.3g}x (worst Table 1 cell {sg['worst_table1_ratio']:.3g}x). "
+        "Tables 2-4 are predictions of the Table 1 fit, not fitted. Against MuJoCo, N-E and r-E-L measure the multibody "
+        "engine's own integration error (MuJoCo here, Simscape in the paper), so their cells compare two engines rather "
+        "than the hypothesis; E-L's cells are dominated by its model error."
+    )
+
+
+def _paper_hypothesis_section(ph: dict[str, Any], fits: dict[str, Any]) -> list[str]:
+    variants = [v for v in ("unsigned", "signed") if v in ph]
+    lines = ["", "## The paper's absolute numbers", "", paper_hypothesis_text(ph, fits), ""]
+    lines += [
+        "| parameter | start | " + " | ".join(f"{v} fit | moved" for v in variants) + " |",
+        "|---|---:|" + "---:|---:|" * len(variants),
+    ]
+    for p in fits[variants[0]]["params"]:
+        row = f"| {_PARAM_LABELS.get(p, p)} | {fits[variants[0]]['start'][p]:.4g} |"
+        for v in variants:
+            moved = fits[v]["moved"][p]
+            row += f" {fits[v]['values'][p]:.4g} | {'n/a' if moved is None else f'{moved:.3g}x'} |"
+        lines.append(row)
+    for table in ("model_vs_model", "multibody"):
+        for dt in ("0.01", "0.001"):
+            here = [v for v in variants if dt in ph[v][table]]
+            if not here:
+                continue
+            pub = PUBLISHED[table][dt]
+            lines += [
+                "",
+                f"{_TABLE_TITLES[(table, dt)]}:",
+                "",
+                "| model | block | paper | " + " | ".join(f"{v} | ratio" for v in here) + " |",
+                "|---|---|---:|" + "---:|---:|" * len(here),
+            ]
+            for m in pub:
+                for b in BLOCKS:
+                    row = f"| {MODEL_LABELS[m]} | {BLOCK_LABELS[b]} | {fmt(pub[m][b])} |"
+                    for v in here:
+                        row += f" {fmt(ph[v][table][dt][m][b])} | {ph[v]['ratio_to_paper'][table][dt][m][b]:.3g} |"
+                    lines.append(row)
+    ra = fits.get("unsigned", {}).get("multibody_rotor_acceleration") or {}
+    if ra:
+        mb = ph["unsigned"]["multibody"]
+        lines += [
+            "",
+            "Under the unsigned sum the paper's inputs no longer cancel the rotor-acceleration reaction "
+            "(`sum u_dot_i = 0.2 cos t`, while `sum s_i u_dot_i = 0`); MuJoCo always has it, the models above (as the "
+            "paper's) leave it out. With it switched on in the models (`rotor_acceleration=True`), N-E and r-E-L "
+            "against MuJoCo, unsigned fit: "
+            + "; ".join(
+                f"{ms(dt)} ms {MODEL_LABELS[m]}: "
+                + ", ".join(
+                    f"{b} {fmt(ra[dt][m][b])} (off {fmt(mb[dt][m][b])}, paper {fmt(PUBLISHED['multibody'][dt][m][b])})"
+                    for b in BLOCKS
+                )
+                for dt in ra
+                for m in ra[dt]
+            )
+            + ".",
+        ]
+    for v in variants:
+        if fits[v].get("multibody_error"):
+            lines += [
+                "",
+                f"MuJoCo cannot build the {v} fit, so it has no multibody cells: {fits[v]['multibody_error']}.",
+            ]
+    return lines
+
+
 def report_markdown(r: dict[str, Any]) -> str:
     """report.md for the results of :func:`.reproduce.reproduce` (with ``claims`` and
     ``figures`` filled in)."""
@@ -527,6 +641,8 @@ def report_markdown(r: dict[str, Any]) -> str:
         lines += _multibody_section(r)
     if r.get("rotor_acceleration"):
         lines += _rotor_acceleration_section(r["rotor_acceleration"], r["vehicle"])
+    if r.get("paper_hypothesis"):
+        lines += _paper_hypothesis_section(r["paper_hypothesis"], r["paper_hypothesis_fit"])
     if r.get("control"):
         lines += _control_section(r["control"])
     if r.get("figures"):
