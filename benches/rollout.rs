@@ -1,15 +1,18 @@
 //! Criterion benchmarks (`cargo bench`): the derivative of each model, one step of each scheme,
 //! and batched rollouts of the paper vehicle for B in {1, 64, 1024, 8192}, with throughput in
-//! steps per second (criterion's "elements/s"). Each bench is kept short (small samples, short
-//! measurement); `benches/peers.py` makes the comparison with other simulators.
+//! steps per second (criterion's "elements/s"): the paper's models (`rollout_ode4`) and the same
+//! rollouts with every effect of docs/design.md section 7 on (`rollout_ode4_effects`: first-order
+//! motors, rotor, parasitic and linear drag, a sinusoidal wind). Each bench is kept short (small
+//! samples, short measurement); `benches/peers.py` makes the comparison with other simulators.
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::scheme::{ODE1, ODE2, ODE3, ODE4, ODE5};
 use fastrotor_dynamics::{
-    EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, Record, RevisedEulerLagrange,
-    Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Tableau, Vehicle,
+    BatchExtras, Drag, EulerLagrange, Model, ModelKind, ModelOptions, Motor, NewtonEuler, Record,
+    RevisedEulerLagrange, Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Tableau, Vehicle,
+    Wind,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -139,5 +142,79 @@ fn rollout(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, derivative, step, rollout);
+/// The rollouts of [`rollout`] on the best kernel with every effect on: the paper vehicle with a
+/// first-order motor (30 ms), rotor, parasitic and linear drag, in a sinusoidal wind; the motor
+/// speeds kept too. Their steps per second against `rollout_ode4`'s are the cost of the effects.
+fn rollout_effects(c: &mut Criterion) {
+    let steps = 200;
+    let mut group = c.benchmark_group("rollout_ode4_effects");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(300));
+    let vehicle = Vehicle {
+        motor: Motor {
+            time_constant: 0.03,
+            speed_min: 0.0,
+            speed_max: 900.0,
+        },
+        drag: Drag {
+            linear: [0.25, 0.25, 0.25],
+            parasitic: [0.01, 0.01, 0.02],
+            rotor: [2e-4, 1e-4],
+        },
+        ..Vehicle::paper()
+    };
+    let wind = [Wind::Sinusoid {
+        offset: [2.0, -1.0, 0.0],
+        amplitude: [1.0, 0.5, 0.2],
+        omega: [0.7, 1.3, 2.1],
+        phase: [0.0, 0.5, 1.0],
+    }];
+    let extras = BatchExtras {
+        rotor_speeds0: None,
+        winds: &wind,
+    };
+    for model in ModelKind::ALL {
+        for batch in [1usize, 64, 1024, 8192] {
+            let sim = Simulator::new(
+                vehicle.clone(),
+                SimConfig {
+                    model,
+                    scheme: Scheme::Ode4,
+                    dt: 0.01,
+                    record: Record::All,
+                    ..SimConfig::default()
+                },
+            )
+            .unwrap();
+            let q0 = random_states(batch);
+            let input = Shared(Sinusoid::paper());
+            let samples = sim.samples(steps).unwrap();
+            group.throughput(Throughput::Elements((batch * steps) as u64));
+            let id = format!("{}/{}", sim.kernel().name(), model.name());
+            group.bench_with_input(BenchmarkId::new(id, batch), &batch, |b, _| {
+                b.iter(|| {
+                    let mut q = vec![0.0; batch * samples * 12];
+                    let mut u = vec![0.0; batch * samples * 4];
+                    sim.rollout_batch_with_into(
+                        None,
+                        &q0,
+                        &input,
+                        steps,
+                        &extras,
+                        None,
+                        &mut q,
+                        Some(&mut u),
+                    )
+                    .unwrap();
+                    (q, u)
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, derivative, step, rollout, rollout_effects);
 criterion_main!(benches);

@@ -129,9 +129,27 @@ def test_presets_crazyflie_and_hummingbird():
             ["return_rotor_speeds", "first-order motor"],
         ),
         (
-            lambda: fr.VehicleBatch.stack([vehicle(motor=MOTOR)] * 2),
+            lambda: fr.Simulator(vehicle(motor=MOTOR)).rollout(
+                np.zeros((2, 12)),
+                np.full((3, 4), 476.0),
+                vehicles=fr.VehicleBatch.stack([vehicle(motor=MOTOR), vehicle()]),
+            ),
             ValueError,
-            ["vehicles[0]", "motor"],
+            ["vehicles[1].motor.time_constant", "first-order motors or ideal ones"],
+        ),
+        (
+            lambda: fr.Simulator(vehicle(motor=MOTOR), dt=0.01).rollout(
+                np.zeros((2, 12)),
+                np.full((3, 4), 476.0),
+                vehicles=fr.VehicleBatch.around(vehicle(motor=MOTOR), 2, motor_time_constant=[0.03, 0.001]),
+            ),
+            ValueError,
+            ["vehicles[1].motor.time_constant", "dt / 2"],
+        ),
+        (
+            lambda: fr.VehicleBatch.around(vehicle(), 2, drag_linear=[[0.1, 0.1]] * 2),
+            ValueError,
+            ["vehicles.drag_linear", "(2, 3)"],
         ),
     ],
 )
@@ -165,3 +183,94 @@ def test_toml_bad_files_name_the_problem(tmp_path):
     path.write_text("wingspan = 2.0\n" + text)
     with pytest.raises(ValueError, match="wingspan"):
         fr.Vehicle.from_toml(path)
+
+
+def _supported(kernel: str) -> bool:
+    try:
+        fr.Simulator(vehicle(), kernel=kernel)
+    except ValueError:
+        return False
+    return True
+
+
+FAST = [k for k in ("avx2", "avx512") if _supported(k)]
+
+
+def every_effect_batch(batch: int) -> fr.VehicleBatch:
+    """Per-trajectory vehicles with every effect on, coefficients varied per trajectory."""
+    rng = np.random.default_rng(5)
+    base = vehicle(motor=MOTOR, drag=DRAG)
+    return fr.VehicleBatch.around(
+        base,
+        batch,
+        mass=rng.uniform(1.0, 1.4, batch),
+        motor_time_constant=rng.uniform(0.02, 0.05, batch),
+        motor_speed_max=rng.uniform(520.0, 900.0, batch),
+        drag_linear=rng.uniform(0.1, 0.4, (batch, 3)),
+        drag_parasitic=rng.uniform(0.005, 0.03, (batch, 3)),
+        drag_rotor=rng.uniform(1e-4, 4e-4, (batch, 2)),
+    )
+
+
+@pytest.mark.skipif(not FAST, reason="no fast kernel on this CPU")
+@pytest.mark.parametrize("model", ["ne", "el", "rel"])
+@pytest.mark.parametrize("scheme", ["ode1", "ode3", "ode4", "ode5"])
+def test_effects_on_the_fast_kernels_agree_with_the_reference(model, scheme):
+    """Motors, rotor, parasitic and linear drag and a per-trajectory wind, with per-trajectory
+    vehicles, ``out=`` and the motor speeds: the fast kernels run them and differ from the
+    reference path by rounding only; between fast kernels and thread counts, no bit."""
+    batch, steps = 11, 60
+    rng = np.random.default_rng(7)
+    q0 = rng.uniform(-0.2, 0.2, (batch, 12))
+    u = rng.uniform(440.0, 540.0, (batch, steps, 4))
+    wind = rng.uniform(-3.0, 3.0, (batch, steps, 3))
+    vb = every_effect_batch(batch)
+    kwargs = dict(vehicles=vb, wind=wind, return_rotor_speeds=True)
+    ref = fr.Simulator(vehicle(), model=model, scheme=scheme, rotor_acceleration=True, kernel="reference")
+    rq, ru = ref.rollout(q0, u, **kwargs)
+    previous = None
+    for kernel in FAST:
+        sim = fr.Simulator(vehicle(), model=model, scheme=scheme, rotor_acceleration=True, kernel=kernel)
+        out = np.empty_like(rq)
+        q, speeds = sim.rollout(q0, u, out=out, threads=2, **kwargs)
+        assert q is out
+        scale = 1 + np.abs(rq).max(axis=-1, keepdims=True)
+        assert (np.abs(q - rq) / scale).max() < 1e-11, kernel
+        np.testing.assert_allclose(speeds, ru, rtol=1e-11)
+        q1, s1 = sim.rollout(q0, u, threads=1, **kwargs)
+        assert np.array_equal(q1, q) and np.array_equal(s1, speeds)
+        if previous is not None:
+            assert np.array_equal(previous, q)
+        previous = q
+    # One trajectory alone, as a Vehicle with its wind: the same bits as in the batch.
+    if FAST:
+        sim = fr.Simulator(vb.vehicle(3), model=model, scheme=scheme, rotor_acceleration=True, kernel=FAST[0])
+        alone, s_alone = sim.rollout(q0[3], u[3], wind=wind[3], return_rotor_speeds=True)
+        assert np.array_equal(alone, previous[3])
+
+
+@pytest.mark.skipif(not FAST, reason="no fast kernel on this CPU")
+def test_a_wind_without_drag_changes_no_bit_on_the_fast_kernels():
+    for kernel in FAST:
+        sim = fr.Simulator(vehicle(), kernel=kernel)
+        u = np.full((50, 4), 480.0)
+        q0 = np.zeros((3, 12)) + 0.1
+        np.testing.assert_array_equal(sim.rollout(q0, u), sim.rollout(q0, u, wind=(3.0, 0.0, -1.0)))
+
+
+def test_vehicle_batch_carries_motor_and_drag():
+    vs = [vehicle(motor=MOTOR, drag=DRAG), vehicle(motor=fr.Motor(time_constant=0.05, speed_max=700.0))]
+    vb = fr.VehicleBatch.stack(vs)
+    assert vb.has_effects and vb.has_motor
+    assert [vb.vehicle(b) for b in range(2)] == vs
+    assert vb.drag_rotor.tolist() == [list(DRAG.rotor), [0.0, 0.0]]
+    plain = fr.VehicleBatch.around(vehicle(), 3)
+    assert not plain.has_effects and plain.motor_speed_max.tolist() == [np.inf] * 3
+    # Rollouts with a fleet of motors equal the vehicles flown one by one.
+    sim = fr.Simulator(vehicle(), model="ne", scheme="ode4")
+    u = np.full((40, 4), 500.0)
+    q, speeds = sim.rollout(np.zeros((2, 12)), u, vehicles=vb, return_rotor_speeds=True)
+    for b, v in enumerate(vs):
+        qb, sb = fr.Simulator(v, model="ne", scheme="ode4").rollout(np.zeros(12), u, return_rotor_speeds=True)
+        np.testing.assert_array_equal(q[b], qb)
+        np.testing.assert_array_equal(speeds[b], sb)

@@ -8,7 +8,7 @@ in its own native coordinates by the Rust core; ``q`` is what goes in and comes 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -104,7 +104,32 @@ class Sinusoid:
         return cls(offset=[475.9, 476.2, 476.0, 476.1], amplitude=[0.1, 0.1, 0.0, 0.0], omega=1.0)
 
 
-_FLEET_FIELDS = ("mass", "inertia", "positions", "spins", "k_thrust", "k_drag", "rotor_inertia", "gravity")
+_FLEET_FIELDS = (
+    "mass",
+    "inertia",
+    "positions",
+    "spins",
+    "k_thrust",
+    "k_drag",
+    "rotor_inertia",
+    "gravity",
+    "motor_time_constant",
+    "motor_speed_min",
+    "motor_speed_max",
+    "drag_linear",
+    "drag_parasitic",
+    "drag_rotor",
+)
+# The motor and drag fields: their trailing shape and their value when not given (ideal
+# motors, no drag).
+_EFFECT_FIELDS: dict[str, tuple[tuple[int, ...], float]] = {
+    "motor_time_constant": ((), 0.0),
+    "motor_speed_min": ((), 0.0),
+    "motor_speed_max": ((), float("inf")),
+    "drag_linear": ((3,), 0.0),
+    "drag_parasitic": ((3,), 0.0),
+    "drag_rotor": ((2,), 0.0),
+}
 
 
 def _finite_times(t: Any) -> np.ndarray:
@@ -125,8 +150,12 @@ class VehicleBatch:
 
     Fields (SI units as :class:`fastrotor.Vehicle`): ``mass`` (B,), ``inertia`` (B, 3, 3),
     ``positions`` (B, n, 3) rotor positions, ``spins`` (B, n), ``k_thrust`` (B,), ``k_drag`` (B,),
-    ``rotor_inertia`` (B,), ``gravity`` (B,). Build one with :meth:`stack` (a list of vehicles)
-    or :meth:`around` (a base vehicle with some fields given per trajectory):
+    ``rotor_inertia`` (B,), ``gravity`` (B,); the first-order motors and drag of
+    :class:`fastrotor.Motor` and :class:`fastrotor.Drag` (optional: by default ideal motors and
+    no drag): ``motor_time_constant``, ``motor_speed_min``, ``motor_speed_max`` (B,),
+    ``drag_linear`` and ``drag_parasitic`` (B, 3), ``drag_rotor`` (B, 2) (``k_d``, ``k_z``). One
+    batch has first-order motors in every vehicle or in none. Build one with :meth:`stack` (a
+    list of vehicles) or :meth:`around` (a base vehicle with some fields given per trajectory):
 
     >>> import fastrotor as fr, numpy as np
     >>> from fastrotor.simulator import VehicleBatch
@@ -144,17 +173,29 @@ class VehicleBatch:
     k_drag: np.ndarray
     rotor_inertia: np.ndarray
     gravity: np.ndarray
+    # Empty (the default): not given, i.e. ideal motors and no drag.
+    motor_time_constant: np.ndarray = field(default_factory=lambda: np.empty(0))
+    motor_speed_min: np.ndarray = field(default_factory=lambda: np.empty(0))
+    motor_speed_max: np.ndarray = field(default_factory=lambda: np.empty(0))
+    drag_linear: np.ndarray = field(default_factory=lambda: np.empty(0))
+    drag_parasitic: np.ndarray = field(default_factory=lambda: np.empty(0))
+    drag_rotor: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
         mass = _checks.floats("vehicles.mass", self.mass)
         if mass.ndim != 1:
             raise _checks.shape_error("vehicles.mass", "(B,)", mass)
         b = mass.size
+        for f, (tail, default) in _EFFECT_FIELDS.items():
+            value = getattr(self, f)
+            if isinstance(value, np.ndarray) and value.size == 0 and value.shape == (0,):
+                object.__setattr__(self, f, np.full((b,) + tail, default))
         spins = _checks.floats("vehicles.spins", self.spins)
         if spins.ndim != 2 or spins.shape[0] != b:
             raise _checks.shape_error("vehicles.spins", f"({b}, n_rotors)", spins)
         n = spins.shape[1]
         shapes = {"inertia": (b, 3, 3), "positions": (b, n, 3)}
+        shapes.update({f: (b,) + tail for f, (tail, _) in _EFFECT_FIELDS.items()})
         for f in _FLEET_FIELDS:
             arr = _checks.floats(f"vehicles.{f}", getattr(self, f))
             want = shapes.get(f, (b, n) if f == "spins" else (b,))
@@ -188,12 +229,6 @@ class VehicleBatch:
                 raise TypeError(f"vehicles[{i}] must be a fastrotor.Vehicle, got {type(v).__name__}")
         if not vs:
             raise ValueError("vehicles must hold at least one fastrotor.Vehicle, got none")
-        for i, v in enumerate(vs):
-            if v.has_effects:
-                raise ValueError(
-                    f"vehicles[{i}] has a first-order motor or drag, which VehicleBatch does not carry yet; "
-                    "got motor={v.motor!r}, drag={v.drag!r}"
-                )
         parts = [v._parts() for v in vs]
         n = vs[0].n_rotors
         for i, v in enumerate(vs):
@@ -208,6 +243,12 @@ class VehicleBatch:
             k_drag=np.array([p["k_drag"] for p in parts]),
             rotor_inertia=np.array([p["rotor_inertia"] for p in parts]),
             gravity=np.array([p["gravity"] for p in parts]),
+            motor_time_constant=np.array([v.motor.time_constant for v in vs]),
+            motor_speed_min=np.array([v.motor.speed_min for v in vs]),
+            motor_speed_max=np.array([v.motor.speed_max for v in vs]),
+            drag_linear=np.array([v.drag.linear for v in vs], dtype=np.float64).reshape(-1, 3),
+            drag_parasitic=np.array([v.drag.parasitic for v in vs], dtype=np.float64).reshape(-1, 3),
+            drag_rotor=np.array([v.drag.rotor for v in vs], dtype=np.float64).reshape(-1, 2),
         )
 
     @classmethod
@@ -217,11 +258,6 @@ class VehicleBatch:
         if not isinstance(base, Vehicle):
             raise TypeError(f"base must be a fastrotor.Vehicle, got {type(base).__name__}")
         size = _checks.integer("size", size, minimum=1)
-        if base.has_effects:
-            raise ValueError(
-                "base has a first-order motor or drag, which VehicleBatch does not carry yet; "
-                f"got motor={base.motor!r}, drag={base.drag!r}"
-            )
         unknown = set(fields) - set(_FLEET_FIELDS)
         if unknown:
             raise TypeError(f"unknown VehicleBatch fields {sorted(unknown)}; expected some of {_FLEET_FIELDS}")
@@ -235,6 +271,12 @@ class VehicleBatch:
             "k_drag": np.float64(p["k_drag"]),
             "rotor_inertia": np.float64(p["rotor_inertia"]),
             "gravity": np.float64(p["gravity"]),
+            "motor_time_constant": np.float64(base.motor.time_constant),
+            "motor_speed_min": np.float64(base.motor.speed_min),
+            "motor_speed_max": np.float64(base.motor.speed_max),
+            "drag_linear": np.array(base.drag.linear, dtype=np.float64),
+            "drag_parasitic": np.array(base.drag.parasitic, dtype=np.float64),
+            "drag_rotor": np.array(base.drag.rotor, dtype=np.float64),
         }
         arrays = {}
         for f, default in row.items():
@@ -249,7 +291,7 @@ class VehicleBatch:
 
     def vehicle(self, b: int) -> Vehicle:
         """Vehicle ``b`` as a :class:`fastrotor.Vehicle` (validated)."""
-        from .vehicle import Rotor
+        from .vehicle import Drag, Motor, Rotor
 
         b = _checks.integer("b", b)
         if not -self.size <= b < self.size:
@@ -264,7 +306,32 @@ class VehicleBatch:
             k_drag=float(self.k_drag[b]),
             rotor_inertia=float(self.rotor_inertia[b]),
             gravity=float(self.gravity[b]),
+            motor=Motor(
+                time_constant=float(self.motor_time_constant[b]),
+                speed_min=float(self.motor_speed_min[b]),
+                speed_max=float(self.motor_speed_max[b]),
+            ),
+            drag=Drag(
+                linear=tuple(float(x) for x in self.drag_linear[b]),
+                parasitic=tuple(float(x) for x in self.drag_parasitic[b]),
+                rotor=tuple(float(x) for x in self.drag_rotor[b]),
+            ),
         )
+
+    @property
+    def has_effects(self) -> bool:
+        """Whether some vehicle has a first-order motor or drag (docs/design.md section 7)."""
+        return bool(
+            self.motor_time_constant.any()
+            or self.drag_linear.any()
+            or self.drag_parasitic.any()
+            or self.drag_rotor.any()
+        )
+
+    @property
+    def has_motor(self) -> bool:
+        """Whether the vehicles have first-order motors (all of them or none may)."""
+        return bool(self.motor_time_constant.size and self.motor_time_constant[0] != 0.0)
 
 
 def _states(name: str, value: Any) -> np.ndarray:
@@ -472,8 +539,9 @@ class Simulator:
         (B, N, 3) held over each step, or a :class:`Sinusoid` of 3 components evaluated at every
         stage time; ``return_rotor_speeds=True`` returns ``(q, u)`` with the motor speeds
         ``u`` (N+1, n) / (B, N+1, n) at the samples of ``q`` (a first-order motor only). These
-        rollouts run on the reference path (``kernel`` "auto" or "reference"), trajectory by
-        trajectory; ``vehicles`` and ``out`` are not available with them yet.
+        rollouts run on the simulator's kernel as every other (the fast kernels carry every
+        effect per trajectory), with ``vehicles`` (a :class:`VehicleBatch` carries the motor and
+        drag of each vehicle), ``out`` and ``threads`` as above.
         """
         x0 = _checks.floats("q0", q0, copy=False)
         single = x0.ndim == 1
@@ -487,17 +555,6 @@ class Simulator:
         batch = x0.shape[0]
         n = self.vehicle.n_rotors
         return_rotor_speeds = _checks.boolean("return_rotor_speeds", return_rotor_speeds)
-        if self.vehicle.has_effects or rotor_speeds0 is not None or wind is not None or return_rotor_speeds:
-            if on_error not in ("raise", "nan"):
-                raise ValueError(f"on_error must be 'raise' or 'nan', got {on_error!r}")
-            for arg, value in (("vehicles", vehicles), ("out", out)):
-                if value is not None:
-                    raise ValueError(
-                        f"{arg} must be None for a rollout with motors, drag or wind (not supported yet), "
-                        f"got {type(value).__name__}"
-                    )
-            q, speeds = self._rollout_effects(x0, single, u, steps, rotor_speeds0, wind, return_rotor_speeds, on_error)
-            return (q, speeds) if return_rotor_speeds else q
         if threads is not None:
             threads = _checks.integer("threads", threads, minimum=1)
         if on_error not in ("raise", "nan"):
@@ -518,6 +575,14 @@ class Simulator:
                 want = "(samples, 12)" if single else "(B, samples, 12)"
                 raise ValueError(f"out must have shape {want}, got shape {out.shape} ({out.ndim} dimensions)")
             target = out.reshape((1,) + out.shape) if single and out.ndim == 2 else out
+        effects = self.vehicle.has_effects if fleet is None else fleet.has_effects
+        if effects or rotor_speeds0 is not None or wind is not None or return_rotor_speeds:
+            q, speeds = self._rollout_effects(
+                x0, single, u, steps, rotor_speeds0, wind, return_rotor_speeds, on_error, threads, fleet, target
+            )
+            if out is not None:
+                q = out
+            return (q, speeds) if return_rotor_speeds else q
         if isinstance(u, Sinusoid):
             if steps is None:
                 raise ValueError("steps must be given (an int >= 0) when u is a Sinusoid, got None")
@@ -568,11 +633,14 @@ class Simulator:
         wind: Any,
         return_rotor_speeds: bool,
         on_error: str,
+        threads: int | None = None,
+        fleet: VehicleBatch | None = None,
+        target: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """The rollout of :meth:`rollout` with motors, drag or wind."""
         batch = x0.shape[0]
         n = self.vehicle.n_rotors
-        motor = not self.vehicle.motor.is_ideal
+        motor = not self.vehicle.motor.is_ideal if fleet is None else fleet.has_motor
         kwargs: dict[str, Any] = {}
         if isinstance(u, Sinusoid):
             if steps is None:
@@ -597,16 +665,17 @@ class Simulator:
             if steps is not None and _checks.integer("steps", steps, minimum=0) != rows:
                 raise ValueError(f"steps must equal the number of input rows N = {rows}, got {steps}")
             steps = rows
+        described = f"motor={self.vehicle.motor!r}" if fleet is None else "vehicles.motor_time_constant = 0"
         if return_rotor_speeds and not motor:
             raise ValueError(
                 "return_rotor_speeds=True needs a vehicle with a first-order motor "
-                f"(motor.time_constant > 0), got motor={self.vehicle.motor!r}"
+                f"(motor.time_constant > 0), got {described}"
             )
         if rotor_speeds0 is not None:
             if not motor:
                 raise ValueError(
                     "rotor_speeds0 must be None for a vehicle without a first-order motor "
-                    f"(motor.time_constant = 0), got an array; motor={self.vehicle.motor!r}"
+                    f"(motor.time_constant = 0), got an array; {described}"
                 )
             u0 = _checks.floats("rotor_speeds0", rotor_speeds0)
             if u0.shape == (n,):
@@ -626,9 +695,16 @@ class Simulator:
                 expected = f"(3,), ({steps}, 3)" + ("" if single else f" or ({batch}, {steps}, 3)")
                 raise _checks.shape_error("wind", expected, w)
             kwargs["wind_held"] = np.ascontiguousarray(w)
-        q, speeds, failures = self._core.rollout_effects(x0, steps, **kwargs)
+        q, speeds, failures = self._core.rollout_effects(
+            x0, steps, threads=threads, vehicles=fleet, out=target, return_speeds=return_rotor_speeds, **kwargs
+        )
         if failures and on_error == "raise":
-            raise failures[0][1]
+            err = failures[0][1]
+            del failures, q, target
+            try:
+                raise err
+            finally:
+                del err
         if single:
             return q[0], None if speeds is None else speeds[0]
         return q, speeds

@@ -61,6 +61,10 @@ pub(crate) trait Lane:
     fn mul_add(self, b: Self, c: Self) -> Self;
     /// `|x|` per lane.
     fn abs(self) -> Self;
+    /// `sqrt(x)` per lane (correctly rounded: the same bits on every lane type).
+    fn sqrt(self) -> Self;
+    /// `x.clamp(lo, hi)` per lane for `lo <= hi` and no NaN (as `f64::clamp` there).
+    fn clamp(self, lo: Self, hi: Self) -> Self;
     /// Bit `l` set where lane `l` of `self` is `< o` (false for NaN).
     fn lt(self, o: Self) -> u32;
     /// The quadrant rotation of [`vector_sin_cos`]: with `k` the integer in the low mantissa
@@ -132,6 +136,14 @@ impl Lane for f64 {
     #[inline(always)]
     fn abs(self) -> Self {
         f64::abs(self)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn clamp(self, lo: Self, hi: Self) -> Self {
+        f64::clamp(self, lo, hi)
     }
     #[inline(always)]
     fn lt(self, o: Self) -> u32 {
@@ -269,6 +281,14 @@ mod x86 {
             unsafe { Self(_mm512_abs_pd(self.0)) }
         }
         #[inline(always)]
+        fn sqrt(self) -> Self {
+            unsafe { Self(_mm512_sqrt_pd(self.0)) }
+        }
+        #[inline(always)]
+        fn clamp(self, lo: Self, hi: Self) -> Self {
+            unsafe { Self(_mm512_min_pd(_mm512_max_pd(self.0, lo.0), hi.0)) }
+        }
+        #[inline(always)]
         fn lt(self, o: Self) -> u32 {
             unsafe { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, o.0) as u32 }
         }
@@ -329,6 +349,14 @@ mod x86 {
         #[inline(always)]
         fn abs(self) -> Self {
             unsafe { Self(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)) }
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            unsafe { Self(_mm256_sqrt_pd(self.0)) }
+        }
+        #[inline(always)]
+        fn clamp(self, lo: Self, hi: Self) -> Self {
+            unsafe { Self(_mm256_min_pd(_mm256_max_pd(self.0, lo.0), hi.0)) }
         }
         #[inline(always)]
         fn lt(self, o: Self) -> u32 {

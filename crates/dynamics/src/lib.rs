@@ -54,7 +54,7 @@ pub use models::{
     EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, NewtonEulerQuat, QuatState,
     RevisedEulerLagrange, State,
 };
-pub use rollout::{Extras, Kernel, Record, SimConfig, Simulator};
+pub use rollout::{BatchExtras, Extras, Kernel, Record, SimConfig, Simulator};
 pub use scheme::{Scheme, Tableau};
 pub use sequence::EulerSequence;
 pub use stepper::Stepper;

@@ -56,6 +56,7 @@ mod failure;
 mod flop_count;
 mod inputs;
 mod kinematics;
+mod lane_effects;
 mod lane_models;
 mod memory;
 mod schedule;
@@ -77,6 +78,7 @@ use crate::models::{
     EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, NewtonEulerQuat,
     RevisedEulerLagrange, State,
 };
+use crate::vehicle::Drive;
 use crate::scheme::{Scheme, Tableau};
 use crate::vehicle::{Mixer, RigidBody, Vehicle, MAX_MOTOR_ROTORS};
 pub(crate) use failure::SampleCheck;
@@ -234,9 +236,24 @@ pub struct Extras<'a> {
     pub wind: Wind<'a>,
 }
 
+/// What a batch rollout takes beyond the rotor commands (DESIGN.md section 7; default:
+/// nothing), per trajectory.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BatchExtras<'a> {
+    /// The motor speeds at `t = 0`, rad/s, row-major `(batch, n_rotors)` (only with first-order
+    /// motors; default: each trajectory's first command, clamped to its motor's bounds).
+    pub rotor_speeds0: Option<&'a [f64]>,
+    /// The wind: none (calm, the default), one for every trajectory, or one per trajectory.
+    pub winds: &'a [Wind<'a>],
+}
+
 /// The native state and the motor speeds in one vector for the scheme: rows `0..12` the
 /// model's native state, rows `12..12 + n` the motor speeds (rad/s), the rest zero.
 pub(crate) type Augmented = SVector<f64, { 12 + MAX_MOTOR_ROTORS }>;
+
+/// As [`Augmented`] for [`NewtonEulerQuat`]: rows `0..13` its native state, then the motor
+/// speeds.
+pub(crate) type QuatAugmented = SVector<f64, { 13 + MAX_MOTOR_ROTORS }>;
 
 /// A vehicle with its simulation settings, validated once.
 ///
@@ -369,6 +386,7 @@ impl Simulator {
         steps: usize,
         fleet: task::Fleet<'a>,
         first: usize,
+        effects: Option<&'a task::EffectsJob<'a>>,
     ) -> task::Job<'a> {
         let cfg = &self.config;
         task::Job {
@@ -382,6 +400,7 @@ impl Simulator {
             fleet,
             first,
             cancel: &self.cancel,
+            effects,
         }
     }
 
@@ -580,6 +599,7 @@ impl Simulator {
                 steps,
                 task::Fleet::Shared(&self.body, &self.vehicle),
                 trajectory,
+                None,
             );
             let mut outcome = [Ok(())];
             let n = self.mixer.n_rotors();
@@ -590,11 +610,25 @@ impl Simulator {
                 &Shared(input),
                 n,
                 out,
+                &mut [],
                 &mut outcome,
             );
             let [outcome] = outcome;
             return outcome;
         }
+        self.reference_into(q0, input, steps, trajectory, out)
+    }
+
+    /// [`Simulator::rollout_into`] of the paper's models on the reference path (`out` checked).
+    fn reference_into<I: RotorInput>(
+        &self,
+        q0: &State,
+        input: &I,
+        steps: usize,
+        trajectory: usize,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.check_input(input, steps)?;
         let cfg = &self.config;
         let run = Run {
             mixer: &self.mixer,
@@ -646,7 +680,7 @@ impl Simulator {
     /// As [`Simulator::rollout_with`], writing into `out` (`samples * 12` values) and, with a
     /// first-order motor, `speeds` (`samples * n_rotors` values, or `None` not to keep them);
     /// `trajectory` is the index reported in errors. On error the samples from the failing one
-    /// on are NaN. Runs on the reference path (an explicitly chosen fast kernel is an error).
+    /// on are NaN. Runs on the simulator's kernel, as every rollout.
     #[allow(clippy::too_many_arguments)]
     pub fn rollout_with_into<I: RotorInput>(
         &self,
@@ -666,13 +700,42 @@ impl Simulator {
             }
             return self.rollout_into(q0, input, steps, trajectory, out);
         }
-        if !matches!(self.kernel, Kernel::Auto | Kernel::Reference) {
-            return Err(Error::invalid(
-                "kernel",
-                "'auto' or 'reference' for motors, drag or wind (the reference path carries them)",
-                self.kernel.name(),
-            ));
+        if self.kernel() != Kernel::Reference {
+            self.check_input(input, steps)?;
+            let samples = self.samples(steps)?;
+            if Some(out.len()) != samples.checked_mul(12) {
+                return Err(Error::shape(
+                    "out",
+                    format!("({samples}, 12)"),
+                    format!("{} values", out.len()),
+                ));
+            }
+            let extras = BatchExtras {
+                rotor_speeds0: extras.rotor_speeds0,
+                winds: std::slice::from_ref(&extras.wind),
+            };
+            let q0 = std::slice::from_ref(q0);
+            let [outcome] = self
+                .engine(None, q0, &Shared(input), steps, &extras, trajectory, out, speeds)?
+                .try_into()
+                .expect("one trajectory, one outcome");
+            return outcome;
         }
+        self.reference_effects(q0, input, steps, extras, trajectory, out, speeds)
+    }
+
+    /// [`Simulator::rollout_with_into`] on the reference path.
+    #[allow(clippy::too_many_arguments)]
+    fn reference_effects<I: RotorInput>(
+        &self,
+        q0: &State,
+        input: &I,
+        steps: usize,
+        extras: &Extras<'_>,
+        trajectory: usize,
+        out: &mut [f64],
+        speeds: Option<&mut [f64]>,
+    ) -> Result<()> {
         self.check_input(input, steps)?;
         extras.wind.validate(steps)?;
         let samples = self.samples(steps)?;
@@ -742,41 +805,9 @@ impl Simulator {
             u0: &u0[..n],
         };
         let tableau = cfg.scheme.tableau();
-        let opts = cfg.options;
-        match cfg.model {
-            ModelKind::NewtonEuler => run.integrate_effects(
-                &NewtonEuler::new(self.body, opts),
-                tableau,
-                input,
-                &motion,
-                q0,
-                out,
-                speeds,
-            ),
-            ModelKind::EulerLagrange => run.integrate_effects(
-                &EulerLagrange::new(self.body, opts),
-                tableau,
-                input,
-                &motion,
-                q0,
-                out,
-                speeds,
-            ),
-            ModelKind::RevisedEulerLagrange => run.integrate_effects(
-                &RevisedEulerLagrange::new(self.body, opts),
-                tableau,
-                input,
-                &motion,
-                q0,
-                out,
-                speeds,
-            ),
-            ModelKind::NewtonEulerQuat => Err(Error::invalid(
-                "model",
-                "'ne', 'el' or 'rel' for rollouts with motors, wind or drag (not yet built for ne-quat)",
-                "\"ne-quat\"",
-            )),
-        }
+        dispatch!(self, |model| model.run_effects(
+            &run, tableau, input, &motion, q0, out, speeds
+        ))
     }
 
     /// Integrates `q0.len()` trajectories in parallel, trajectory `b` from `q0[b]` under
@@ -853,15 +884,42 @@ impl Simulator {
         self.batch(Some(vehicles), q0, inputs, steps, threads, out)
     }
 
-    /// Validates one vehicle per trajectory (errors name `vehicles[b].field`; each must have
-    /// this simulator's number of rotors) and returns their rigid bodies.
+    /// Checks vehicle `vehicles[b]` of a per-trajectory batch against this simulator (errors
+    /// name `vehicles[b].field`): [`Vehicle::validate`], this simulator's number of rotors, and
+    /// a motor the step can integrate ([`Motor::validate_step`]). The one check of a fleet's
+    /// vehicle, which the stepper's `set_vehicles` can call too.
+    pub(crate) fn check_fleet_vehicle(&self, b: usize, v: &Vehicle) -> Result<()> {
+        let named = |e: Error| match e {
+            Error::InvalidParameter {
+                name,
+                expected,
+                got,
+            } => Error::InvalidParameter {
+                name: format!("vehicles[{b}].{name}"),
+                expected,
+                got,
+            },
+            other => other,
+        };
+        v.validate().map_err(named)?;
+        let n = self.mixer.n_rotors();
+        if v.n_rotors() != n {
+            return Err(Error::invalid(
+                format!("vehicles[{b}].rotors"),
+                format!("{n} rotors (as the simulator's vehicle)"),
+                v.n_rotors(),
+            ));
+        }
+        v.motor.validate_step(self.config.dt).map_err(named)
+    }
+
+    /// Validates one vehicle per trajectory ([`Simulator::check_fleet_vehicle`]) and returns
+    /// their rigid bodies.
     pub(crate) fn fleet_bodies(
         &self,
         vehicles: &[Vehicle],
         batch: usize,
     ) -> Result<Vec<RigidBody>> {
-        let n = self.mixer.n_rotors();
-        let mut bodies = Vec::new();
         if vehicles.len() != batch {
             return Err(Error::shape(
                 "vehicles",
@@ -869,34 +927,62 @@ impl Simulator {
                 vehicles.len(),
             ));
         }
-        bodies.reserve(batch);
-        for (b, v) in vehicles.iter().enumerate() {
-            let named = |e: Error| match e {
-                Error::InvalidParameter {
-                    name,
-                    expected,
-                    got,
-                } => Error::InvalidParameter {
-                    name: format!("vehicles[{b}].{name}"),
-                    expected,
-                    got,
-                },
-                other => other,
-            };
-            v.validate().map_err(named)?;
-            if v.n_rotors() != n {
-                return Err(Error::invalid(
-                    format!("vehicles[{b}].rotors"),
-                    format!("{n} rotors (as the simulator's vehicle)"),
-                    v.n_rotors(),
-                ));
-            }
-            bodies.push(v.body()?);
-        }
-        Ok(bodies)
+        vehicles
+            .iter()
+            .enumerate()
+            .map(|(b, v)| {
+                self.check_fleet_vehicle(b, v)?;
+                v.body()
+            })
+            .collect()
     }
 
-    /// Every batch rollout: validation, then the fast kernel or the reference path.
+    /// As [`Simulator::rollout_batch_vehicles_into`] (`vehicles` `None`: this simulator's vehicle
+    /// for all) with the motors, drag and wind of DESIGN.md section 7: `extras` the motor speeds
+    /// at `t = 0` and the wind per trajectory, `speeds` the motor speeds at the samples,
+    /// row-major `(batch, samples, n_rotors)` (with first-order motors; `None` not to keep
+    /// them). Runs on the simulator's kernel: the fast kernels carry every effect per
+    /// trajectory, so trajectory `b` is bit-identical to [`Simulator::rollout_with_into`] of
+    /// `vehicles[b]` alone with its wind and `rotor_speeds0` row on the same kernel. In one
+    /// batch the motors are all first-order or all ideal.
+    ///
+    /// ```
+    /// use fastrotor_dynamics::{BatchExtras, Motor, Shared, SimConfig, Simulator, Sinusoid, State, Vehicle, Wind};
+    /// let veh = Vehicle { motor: Motor { time_constant: 0.03, ..Motor::default() }, ..Vehicle::paper() };
+    /// let sim = Simulator::new(veh, SimConfig::default()).unwrap();
+    /// let winds = [Wind::Constant([2.0, 0.0, 0.0]), Wind::Calm];
+    /// let extras = BatchExtras { rotor_speeds0: None, winds: &winds };
+    /// let mut q = vec![0.0; 2 * 11 * 12];
+    /// let mut u = vec![0.0; 2 * 11 * 4];
+    /// let outcomes = sim
+    ///     .rollout_batch_with_into(None, &[State::zeros(); 2], &Shared(Sinusoid::paper()), 10, &extras, None, &mut q, Some(&mut u))
+    ///     .unwrap();
+    /// assert!(outcomes.iter().all(|r| r.is_ok()));
+    /// ```
+    #[allow(clippy::too_many_arguments)]
+    pub fn rollout_batch_with_into<B: InputBatch>(
+        &self,
+        vehicles: Option<&[Vehicle]>,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        extras: &BatchExtras<'_>,
+        threads: Option<usize>,
+        out: &mut [f64],
+        speeds: Option<&mut [f64]>,
+    ) -> Result<Vec<Result<()>>> {
+        // A single trajectory has nothing to share out: it runs here, whatever `threads` says
+        // (handing it to a pool and waiting costs about 0.1 ms).
+        let threads = match threads {
+            Some(n) if q0.len() <= 1 && (1..=MAX_THREADS).contains(&n) => None,
+            t => t,
+        };
+        in_pool(threads, || {
+            self.engine(vehicles, q0, inputs, steps, extras, 0, out, speeds)
+        })?
+    }
+
+    /// Every batch rollout without effects: [`Simulator::rollout_batch_with_into`].
     fn batch<B: InputBatch>(
         &self,
         vehicles: Option<&[Vehicle]>,
@@ -905,6 +991,24 @@ impl Simulator {
         steps: usize,
         threads: Option<usize>,
         out: &mut [f64],
+    ) -> Result<Vec<Result<()>>> {
+        let extras = BatchExtras::default();
+        self.rollout_batch_with_into(vehicles, q0, inputs, steps, &extras, threads, out, None)
+    }
+
+    /// Every rollout on the current pool: validation, then the fast kernel or the reference
+    /// path; `first` is the index errors report for trajectory 0.
+    #[allow(clippy::too_many_arguments)]
+    fn engine<B: InputBatch>(
+        &self,
+        vehicles: Option<&[Vehicle]>,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        extras: &BatchExtras<'_>,
+        first: usize,
+        out: &mut [f64],
+        speeds: Option<&mut [f64]>,
     ) -> Result<Vec<Result<()>>> {
         let batch = q0.len();
         if let Some(n) = inputs.len() {
@@ -933,61 +1037,193 @@ impl Simulator {
             Some(vehicles) => self.fleet_bodies(vehicles, batch)?,
             None => Vec::new(),
         };
-        let effects = self.has_effects(&Extras::default())
-            || vehicles.is_some_and(|v| v.iter().any(|v| !v.motor.is_ideal() || !v.drag.is_zero()));
-        let fast = if effects {
-            Kernel::Reference
+        let has_effects = |v: &Vehicle| !v.motor.is_ideal() || !v.drag.is_zero();
+        let effects = match vehicles {
+            None => has_effects(&self.vehicle),
+            Some(v) => v.iter().any(has_effects),
+        } || extras.winds.iter().any(|w| !w.is_calm())
+            || extras.rotor_speeds0.is_some();
+        let (u0, speeds) = if effects {
+            self.check_extras(vehicles, inputs, steps, extras, batch, samples, speeds)?
         } else {
-            self.kernel()
-        };
-        let work = || -> Result<Vec<Result<()>>> {
-            if fast != Kernel::Reference {
-                let fleet = match vehicles {
-                    None => task::Fleet::Shared(&self.body, &self.vehicle),
-                    Some(v) => task::Fleet::Each(&bodies, v),
-                };
-                let mut outcomes = vec![Ok(()); batch];
-                let job = self.job(q0, steps, fleet, 0);
-                dispatch::rollout(fast, self.config.model, &job, inputs, n, out, &mut outcomes);
-                return Ok(outcomes);
+            if speeds.is_some_and(|s| !s.is_empty()) {
+                return Err(no_motor("speeds"));
             }
-            let sims = match vehicles {
-                None => Vec::new(),
-                Some(v) => v
-                    .iter()
-                    .map(|v| {
-                        let sim = Simulator::new(v.clone(), self.config)?;
-                        Ok(sim
-                            .with_kernel(Kernel::Reference)?
-                            .with_cancel(self.cancel.clone()))
-                    })
-                    .collect::<Result<Vec<_>>>()?,
-            };
-            let one = |(b, (chunk, x0)): (usize, (&mut [f64], &State))| {
-                let sim = sims.get(b).unwrap_or(self);
-                sim.rollout_into(x0, &inputs.get(b), steps, b, chunk)
-            };
-            Ok(if sequential() {
-                out.chunks_mut(per.max(1))
-                    .zip(q0)
-                    .enumerate()
-                    .map(one)
-                    .collect()
-            } else {
-                out.par_chunks_mut(per.max(1))
-                    .zip(q0.par_iter())
-                    .enumerate()
-                    .map(one)
-                    .collect()
-            })
+            (Vec::new(), None)
         };
-        // A single trajectory has nothing to share out: it runs here, whatever `threads` says
-        // (handing it to a pool and waiting costs about 0.1 ms).
-        let threads = match threads {
-            Some(n) if batch <= 1 && (1..=MAX_THREADS).contains(&n) => None,
-            t => t,
+        let fast = self.kernel();
+        if fast != Kernel::Reference {
+            let fleet = match vehicles {
+                None => task::Fleet::Shared(&self.body, &self.vehicle),
+                Some(v) => task::Fleet::Each(&bodies, v),
+            };
+            let fx = task::EffectsJob {
+                winds: extras.winds,
+                u0: &u0,
+            };
+            let mut outcomes = vec![Ok(()); batch];
+            let job = self.job(q0, steps, fleet, first, effects.then_some(&fx));
+            let speeds = speeds.unwrap_or_default();
+            dispatch::rollout(
+                fast,
+                self.config.model,
+                &job,
+                inputs,
+                n,
+                out,
+                speeds,
+                &mut outcomes,
+            );
+            return Ok(outcomes);
+        }
+        let sims = match vehicles {
+            None => Vec::new(),
+            Some(v) => v
+                .iter()
+                .map(|v| {
+                    let sim = Simulator::new(v.clone(), self.config)?;
+                    Ok(sim
+                        .with_kernel(Kernel::Reference)?
+                        .with_cancel(self.cancel.clone()))
+                })
+                .collect::<Result<Vec<_>>>()?,
         };
-        in_pool(threads, work)?
+        let per_speeds = speeds.as_ref().map_or(0, |s| s.len() / batch.max(1));
+        let mut speed_parts: Vec<Option<&mut [f64]>> = match speeds {
+            Some(s) if per_speeds > 0 => s.chunks_mut(per_speeds).map(Some).collect(),
+            _ => (0..batch).map(|_| None).collect(),
+        };
+        let one = |(b, ((chunk, x0), s)): (usize, ((&mut [f64], &State), &mut Option<&mut [f64]>))| {
+            let sim = sims.get(b).unwrap_or(self);
+            if !effects {
+                return sim.reference_into(x0, &inputs.get(b), steps, first + b, chunk);
+            }
+            let wind = match extras.winds.len() {
+                0 => Wind::Calm,
+                1 => extras.winds[0],
+                _ => extras.winds[b],
+            };
+            let extras = Extras {
+                rotor_speeds0: (!u0.is_empty()).then(|| &u0[b * n..(b + 1) * n]),
+                wind,
+            };
+            let input = inputs.get(b);
+            sim.reference_effects(x0, &input, steps, &extras, first + b, chunk, s.take())
+        };
+        Ok(if sequential() {
+            out.chunks_mut(per.max(1))
+                .zip(q0)
+                .zip(speed_parts.iter_mut())
+                .enumerate()
+                .map(one)
+                .collect()
+        } else {
+            out.par_chunks_mut(per.max(1))
+                .zip(q0.par_iter())
+                .zip(speed_parts.par_iter_mut())
+                .enumerate()
+                .map(one)
+                .collect()
+        })
+    }
+
+    /// Checks the effects arguments of a batch (the wind of each trajectory, the motor speeds at
+    /// `t = 0`, the buffer of motor speeds) and returns the motor speeds at `t = 0`, row-major
+    /// `(batch, n_rotors)` (empty with ideal motors), and the buffer (`None` with ideal motors).
+    #[allow(clippy::too_many_arguments)]
+    fn check_extras<'s, B: InputBatch>(
+        &self,
+        vehicles: Option<&[Vehicle]>,
+        inputs: &B,
+        steps: usize,
+        extras: &BatchExtras<'_>,
+        batch: usize,
+        samples: usize,
+        speeds: Option<&'s mut [f64]>,
+    ) -> Result<(Vec<f64>, Option<&'s mut [f64]>)> {
+        let n = self.mixer.n_rotors();
+        let motor_of = |b: usize| vehicles.map_or(&self.vehicle.motor, |v| &v[b].motor);
+        let motor = !motor_of(0).is_ideal();
+        if vehicles.is_some() {
+            if let Some(b) = (0..batch).find(|&b| motor_of(b).is_ideal() == motor) {
+                if b > 0 {
+                    return Err(Error::invalid(
+                        format!("vehicles[{b}].motor.time_constant"),
+                        format!(
+                            "{} as vehicles[0] (one batch has first-order motors or ideal ones, not both)",
+                            if motor { "> 0" } else { "0" }
+                        ),
+                        motor_of(b).time_constant,
+                    ));
+                }
+            }
+        }
+        match extras.winds.len() {
+            0 | 1 => {}
+            k if k == batch => {}
+            k => {
+                return Err(Error::shape(
+                    "wind",
+                    format!("one wind, or {batch} (one per trajectory)"),
+                    format!("{k} winds"),
+                ))
+            }
+        }
+        for (b, w) in extras.winds.iter().enumerate() {
+            w.validate(steps).map_err(|e| match e {
+                Error::InvalidParameter {
+                    name,
+                    expected,
+                    got,
+                } if extras.winds.len() > 1 => Error::InvalidParameter {
+                    name: format!("{name} (trajectory {b})"),
+                    expected,
+                    got,
+                },
+                other => other,
+            })?;
+        }
+        if !motor {
+            if extras.rotor_speeds0.is_some() {
+                return Err(no_motor("rotor_speeds0"));
+            }
+            if speeds.as_ref().is_some_and(|s| !s.is_empty()) {
+                return Err(no_motor("speeds"));
+            }
+            return Ok((Vec::new(), None));
+        }
+        let u0 = match extras.rotor_speeds0 {
+            Some(given) => {
+                if Some(given.len()) != batch.checked_mul(n) {
+                    return Err(Error::shape(
+                        "rotor_speeds0",
+                        format!("({batch}, {n})"),
+                        format!("{} values", given.len()),
+                    ));
+                }
+                crate::input::check_speeds(given, n, "rotor_speeds0")?;
+                given.to_vec()
+            }
+            None => (0..batch)
+                .flat_map(|b| {
+                    let (m, input) = (motor_of(b), inputs.get(b));
+                    (0..n)
+                        .map(move |i| input.speed(i, 0, 0.0).clamp(m.speed_min, m.speed_max))
+                        .collect::<Vec<_>>()
+                })
+                .collect(),
+        };
+        if let Some(s) = &speeds {
+            let want = batch.checked_mul(samples).and_then(|v| v.checked_mul(n));
+            if Some(s.len()) != want {
+                return Err(Error::shape(
+                    "speeds",
+                    format!("({batch}, {samples}, {n})"),
+                    format!("{} values", s.len()),
+                ));
+            }
+        }
+        Ok((u0, speeds))
     }
 }
 
@@ -1075,8 +1311,9 @@ struct Motion<'a> {
     u0: &'a [f64],
 }
 
-/// The step loop of a model: [`Run::integrate`] for the Euler-angle models, the quaternion
-/// loop [`Run::integrate_quat`] for [`NewtonEulerQuat`].
+/// The step loops of a model: [`Run::integrate`] and [`Run::integrate_effects`] for the
+/// Euler-angle models, the quaternion loops [`Run::integrate_quat`] and
+/// [`Run::integrate_quat_effects`] for [`NewtonEulerQuat`].
 trait StepLoop {
     fn run<I: RotorInput>(
         &self,
@@ -1085,6 +1322,18 @@ trait StepLoop {
         input: &I,
         q0: &State,
         out: &mut [f64],
+    ) -> Result<()>;
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_effects<I: RotorInput>(
+        &self,
+        run: &Run<'_>,
+        tab: &Tableau,
+        input: &I,
+        motion: &Motion<'_>,
+        q0: &State,
+        out: &mut [f64],
+        speeds: Option<&mut [f64]>,
     ) -> Result<()>;
 }
 
@@ -1100,6 +1349,20 @@ impl<M: Model> StepLoop for M {
     ) -> Result<()> {
         run.integrate(self, tab, input, q0, out)
     }
+
+    #[inline(always)]
+    fn run_effects<I: RotorInput>(
+        &self,
+        run: &Run<'_>,
+        tab: &Tableau,
+        input: &I,
+        motion: &Motion<'_>,
+        q0: &State,
+        out: &mut [f64],
+        speeds: Option<&mut [f64]>,
+    ) -> Result<()> {
+        run.integrate_effects(self, tab, input, motion, q0, out, speeds)
+    }
 }
 
 impl StepLoop for NewtonEulerQuat {
@@ -1113,6 +1376,20 @@ impl StepLoop for NewtonEulerQuat {
         out: &mut [f64],
     ) -> Result<()> {
         run.integrate_quat(self, tab, input, q0, out)
+    }
+
+    #[inline(always)]
+    fn run_effects<I: RotorInput>(
+        &self,
+        run: &Run<'_>,
+        tab: &Tableau,
+        input: &I,
+        motion: &Motion<'_>,
+        q0: &State,
+        out: &mut [f64],
+        speeds: Option<&mut [f64]>,
+    ) -> Result<()> {
+        run.integrate_quat_effects(self, tab, input, motion, q0, out, speeds)
     }
 }
 
@@ -1193,9 +1470,8 @@ impl Run<'_> {
     ) -> Result<()> {
         let with_rate = model.options().rotor_acceleration;
         let check = SampleCheck::<f64>::new(model.options().sequence, self.dt, self.tol);
-        let motor = *motion.motor;
         let n = motion.u0.len();
-        let ideal = motor.is_ideal();
+        let ideal = motion.motor.is_ideal();
         let mut slot = 0;
         // Writes sample `slot` of q and of the motor speeds.
         let record = |slot: &mut usize,
@@ -1229,19 +1505,15 @@ impl Run<'_> {
                 z = tab.step(t, self.dt, &z, |ts, zs| {
                     let x: State = zs.fixed_rows::<12>(0).into_owned();
                     let mut zd = Augmented::zeros();
-                    let mut drive = if ideal {
-                        input.drive(self.mixer, k, ts, with_rate)
-                    } else {
-                        for i in 0..n {
-                            zd[12 + i] = motor.speed_rate(input.speed(i, k, ts), zs[12 + i]);
-                        }
-                        if with_rate {
-                            self.mixer.drive_with_rate(|i| zs[12 + i], |i| zd[12 + i])
-                        } else {
-                            self.mixer.drive(|i| zs[12 + i])
-                        }
-                    };
-                    drive.wind = motion.wind.at(k, ts).into();
+                    let drive = self.effects_drive(
+                        input,
+                        motion,
+                        k,
+                        ts,
+                        &zs.as_slice()[12..12 + n],
+                        &mut zd.as_mut_slice()[12..12 + n],
+                        with_rate,
+                    );
                     zd.fixed_rows_mut::<12>(0)
                         .copy_from(&model.derivative(&x, &drive));
                     zd
@@ -1258,6 +1530,125 @@ impl Run<'_> {
                 }
                 if self.record.keeps(step, self.steps) {
                     record(&mut slot, &model.q_from_native(&x), &z, out, &mut speeds);
+                }
+            }
+            Ok(())
+        })();
+        if result.is_err() {
+            out[slot * 12..].fill(f64::NAN);
+            if let Some(s) = speeds {
+                s[slot * n..].fill(f64::NAN);
+            }
+        }
+        result
+    }
+
+    /// The drive at stage time `ts` of step `k` with the effects of DESIGN.md section 7: with
+    /// the ideal motor the commands' (`speeds` and `rates` unused), else the motor speeds
+    /// `speeds` with their rates `u_dot_i = (clamp(u_cmd_i, u_min, u_max) - u_i) / tau_m`
+    /// written into `rates`; the wind at `ts`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn effects_drive<I: RotorInput>(
+        &self,
+        input: &I,
+        motion: &Motion<'_>,
+        k: usize,
+        ts: f64,
+        speeds: &[f64],
+        rates: &mut [f64],
+        with_rate: bool,
+    ) -> Drive {
+        let motor = motion.motor;
+        let mut drive = if motor.is_ideal() {
+            input.drive(self.mixer, k, ts, with_rate)
+        } else {
+            for i in 0..speeds.len() {
+                rates[i] = motor.speed_rate(input.speed(i, k, ts), speeds[i]);
+            }
+            if with_rate {
+                self.mixer.drive_with_rate(|i| speeds[i], |i| rates[i])
+            } else {
+                self.mixer.drive(|i| speeds[i])
+            }
+        };
+        drive.wind = motion.wind.at(k, ts).into();
+        drive
+    }
+
+    /// [`Run::integrate_quat`] with the effects of DESIGN.md section 7, as
+    /// [`Run::integrate_effects`]: state `[x, u]`, `x` the 13 components of [`NewtonEulerQuat`]
+    /// (the quaternion renormalized after each step, as [`NewtonEulerQuat::step`]), `u` the
+    /// motor speeds; only finiteness checked.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn integrate_quat_effects<I: RotorInput>(
+        &self,
+        model: &NewtonEulerQuat,
+        tab: &Tableau,
+        input: &I,
+        motion: &Motion<'_>,
+        q0: &State,
+        out: &mut [f64],
+        mut speeds: Option<&mut [f64]>,
+    ) -> Result<()> {
+        let with_rate = model.options.rotor_acceleration;
+        let n = motion.u0.len();
+        let ideal = motion.motor.is_ideal();
+        let mut slot = 0;
+        let record = |slot: &mut usize,
+                      q: &State,
+                      z: &QuatAugmented,
+                      out: &mut [f64],
+                      speeds: &mut Option<&mut [f64]>| {
+            out[*slot * 12..*slot * 12 + 12].copy_from_slice(q.as_slice());
+            if let Some(s) = speeds.as_deref_mut() {
+                s[*slot * n..*slot * n + n].copy_from_slice(&z.as_slice()[13..13 + n]);
+            }
+            *slot += 1;
+        };
+        let result = (|| {
+            check_finite(q0.as_slice(), self.trajectory, 0, self.dt)?;
+            let mut z = QuatAugmented::zeros();
+            z.fixed_rows_mut::<13>(0)
+                .copy_from(&model.native_from_q(q0));
+            if !ideal {
+                z.as_mut_slice()[13..13 + n].copy_from_slice(motion.u0);
+            }
+            if self.record.keeps(0, self.steps) {
+                record(&mut slot, q0, &z, out, &mut speeds);
+            }
+            let mut eta = q0.fixed_rows::<3>(3).into_owned();
+            for k in 0..self.steps {
+                if self.cancel.polled_at(k) {
+                    return Err(Error::Cancelled);
+                }
+                let t = k as f64 * self.dt;
+                z = tab.step(t, self.dt, &z, |ts, zs| {
+                    let x: crate::models::QuatState = zs.fixed_rows::<13>(0).into_owned();
+                    let mut zd = QuatAugmented::zeros();
+                    let drive = self.effects_drive(
+                        input,
+                        motion,
+                        k,
+                        ts,
+                        &zs.as_slice()[13..13 + n],
+                        &mut zd.as_mut_slice()[13..13 + n],
+                        with_rate,
+                    );
+                    zd.fixed_rows_mut::<13>(0)
+                        .copy_from(&model.derivative(&x, &drive));
+                    zd
+                });
+                let norm = z.fixed_rows::<4>(3).norm();
+                z.fixed_rows_mut::<4>(3).unscale_mut(norm);
+                let step = k + 1;
+                check_finite(z.as_slice(), self.trajectory, step, self.dt)?;
+                let x: crate::models::QuatState = z.fixed_rows::<13>(0).into_owned();
+                let q = model.q_from_native(&x, &eta);
+                eta = q.fixed_rows::<3>(3).into_owned();
+                if self.record.keeps(step, self.steps) {
+                    record(&mut slot, &q, &z, out, &mut speeds);
                 }
             }
             Ok(())

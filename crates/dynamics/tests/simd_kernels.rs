@@ -22,8 +22,9 @@ use common::{assert_close, near_centre_state, random_vehicle_with};
 
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
-    EulerSequence, HeldBatch, ModelKind, ModelOptions, Record, RotorInput, Scheme, Shared,
-    SimConfig, Simulator, Sinusoid, State, Vehicle,
+    layout, BatchExtras, Drag, EulerSequence, Extras, HeldBatch, InputBatch, ModelKind,
+    ModelOptions, Motor, Record, RotorInput, Scheme, Shared, SimConfig, Simulator, Sinusoid,
+    State, Vehicle, Wind,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -531,4 +532,356 @@ fn held_inputs_with_rotor_acceleration_agree_with_the_reference() {
             }
         }
     }
+}
+
+/// A vehicle with every effect of DESIGN.md section 7 on: a first-order motor (20-60 ms, speeds
+/// bounded around its hover speed) and rotor, parasitic and linear drag, coefficients drawn.
+fn effect_vehicle(rng: &mut ChaCha8Rng, n: usize) -> Vehicle {
+    // A balanced vehicle (the paper's, or its rotors on a hexa or octo X), parameters varied:
+    // random layouts tumble at once under hover commands.
+    let arm = rng.random_range(0.15..0.3);
+    let rotors = match n {
+        4 => layout::quad_plus(arm, &[1.0, -1.0, 1.0, -1.0]).unwrap(),
+        6 => layout::hexa_x(arm, &[1.0, -1.0, 1.0, -1.0, 1.0, -1.0]).unwrap(),
+        _ => layout::by_name("octo_x", arm, None).unwrap(),
+    };
+    let paper = Vehicle::paper();
+    let v = Vehicle {
+        mass: paper.mass * rng.random_range(0.8..1.2),
+        inertia: paper.inertia * rng.random_range(0.8..1.2),
+        rotors,
+        k_thrust: paper.k_thrust * rng.random_range(0.8..1.2),
+        rotor_inertia: paper.rotor_inertia * rng.random_range(0.5..1.5),
+        ..paper
+    };
+    let hover = v.hover_speed();
+    let m = v.mass;
+    Vehicle {
+        motor: Motor {
+            time_constant: rng.random_range(0.02..0.06),
+            speed_min: hover * 0.5,
+            speed_max: hover * 1.4,
+        },
+        drag: Drag {
+            linear: std::array::from_fn(|_| m * rng.random_range(0.05..0.3)),
+            parasitic: std::array::from_fn(|_| m * rng.random_range(0.005..0.03)),
+            rotor: std::array::from_fn(|_| m / hover * rng.random_range(0.01..0.1)),
+        },
+        ..v
+    }
+}
+
+/// The per-trajectory winds of every kind: constant, held `(N, 3)`, sinusoid, calm.
+fn winds<'a>(rng: &mut ChaCha8Rng, batch: usize, rows: &'a [Vec<f64>]) -> Vec<Wind<'a>> {
+    (0..batch)
+        .map(|b| match b % 4 {
+            0 => Wind::Constant(std::array::from_fn(|_| rng.random_range(-3.0..3.0))),
+            1 => Wind::Held(&rows[b]),
+            2 => Wind::Sinusoid {
+                offset: std::array::from_fn(|_| rng.random_range(-2.0..2.0)),
+                amplitude: std::array::from_fn(|_| rng.random_range(0.0..1.5)),
+                omega: std::array::from_fn(|_| rng.random_range(0.5..6.0)),
+                phase: std::array::from_fn(|_| rng.random_range(-3.0..3.0)),
+            },
+            _ => Wind::Calm,
+        })
+        .collect()
+}
+
+/// Rollouts with every effect on (motors as states, rotor, parasitic and linear drag, wind
+/// of each kind per trajectory, per-trajectory vehicles, the rotor-acceleration torque of the
+/// motor state): the fast kernels against the reference path, every model, every scheme, four
+/// sequences (the paper's, whose axes are compile-time constants, and three read at run time),
+/// quadrotors (the small motor state) and hexarotors; the motor speeds too.
+#[test]
+fn effects_rollouts_agree_with_the_reference() {
+    let kernels = fast_kernels();
+    if kernels.is_empty() {
+        eprintln!("no fast kernel on this CPU: nothing to compare");
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let steps = 40;
+    let batch = 7;
+    let mut worst = 0.0f64;
+    for (seq, n) in [
+        (EulerSequence::Zyx, 4),
+        (EulerSequence::Zyx, 6),
+        (EulerSequence::Xyz, 4),
+        (EulerSequence::Zxz, 4),
+        (EulerSequence::Yzx, 8),
+    ] {
+        let vehicles: Vec<Vehicle> = (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+        let q0: Vec<State> = (0..batch)
+            .map(|_| {
+                let mut q = near_centre_state(&mut rng, seq) * 0.5;
+                for i in 6..12 {
+                    q[i] *= 0.25;
+                }
+                q
+            })
+            .collect();
+        let held: Vec<f64> = (0..batch * steps * n)
+            .map(|i| vehicles[i / (steps * n)].hover_speed() * rng.random_range(0.97..1.03))
+            .collect();
+        let held = HeldBatch::new(&held, batch, steps, n).unwrap();
+        let rows: Vec<Vec<f64>> = (0..batch)
+            .map(|_| (0..steps * 3).map(|_| rng.random_range(-2.0..2.0)).collect())
+            .collect();
+        let winds = winds(&mut rng, batch, &rows);
+        let u0: Vec<f64> = (0..batch * n)
+            .map(|i| vehicles[i / n].hover_speed() * rng.random_range(0.97..1.03))
+            .collect();
+        for (extras, what) in [
+            (
+                BatchExtras {
+                    rotor_speeds0: Some(&u0),
+                    winds: &winds,
+                },
+                "given u0, winds of every kind",
+            ),
+            (
+                BatchExtras {
+                    rotor_speeds0: None,
+                    winds: &winds[..1],
+                },
+                "default u0, one wind",
+            ),
+        ] {
+            for model in ModelKind::ALL {
+                for scheme in Scheme::ALL {
+                    let mut cfg = config(model, scheme, seq, Record::All);
+                    cfg.options.rotor_acceleration = true;
+                    let run = |k: Kernel| {
+                        let sim = Simulator::new(vehicles[0].clone(), cfg)
+                            .unwrap()
+                            .with_kernel(k)
+                            .unwrap();
+                        let mut q = vec![0.0; batch * (steps + 1) * 12];
+                        let mut u = vec![0.0; batch * (steps + 1) * n];
+                        let o = sim
+                            .rollout_batch_with_into(
+                                Some(&vehicles),
+                                &q0,
+                                &held,
+                                steps,
+                                &extras,
+                                Some(1),
+                                &mut q,
+                                Some(&mut u),
+                            )
+                            .unwrap();
+                        assert!(o.iter().all(|o| o.is_ok()), "{model} {scheme} {seq} {k:?}: {o:?}");
+                        (q, u)
+                    };
+                    let (rq, ru) = run(Kernel::Reference);
+                    for &k in &kernels {
+                        let (fq, fu) = run(k);
+                        let what = format!("{model} {scheme} {seq} n = {n} {k:?} {what}");
+                        for (f, r) in fq.chunks(12).zip(rq.chunks(12)) {
+                            worst = worst.max(assert_close(f, r, 1e-11, &what));
+                        }
+                        for (f, r) in fu.chunks(n).zip(ru.chunks(n)) {
+                            worst = worst.max(assert_close(f, r, 1e-11, &what));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("worst relative effects rollout difference {worst:e}");
+}
+
+/// With effects too, the fast kernels agree with each other bit for bit whatever the thread
+/// count and batch size, a trajectory alone (its own vehicle, wind and motor speeds) equals
+/// the same trajectory in a batch, and `rollout_with` (one trajectory) is the same kernel.
+#[test]
+fn effects_kernels_are_deterministic() {
+    let kernels = fast_kernels();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let (batch, steps, n) = (37, 50, 4);
+    let vehicles: Vec<Vehicle> = (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+    let q0: Vec<State> = (0..batch)
+        .map(|_| {
+            let mut q = near_centre_state(&mut rng, EulerSequence::Zyx) * 0.3;
+            q[4] *= 0.5;
+            q
+        })
+        .collect();
+    let rows: Vec<Vec<f64>> = (0..batch)
+        .map(|_| (0..steps * 3).map(|_| rng.random_range(-2.0..2.0)).collect())
+        .collect();
+    let winds = winds(&mut rng, batch, &rows);
+    let held: Vec<f64> = (0..batch * steps * n)
+        .map(|i| vehicles[i / (steps * n)].hover_speed() * rng.random_range(0.97..1.03))
+        .collect();
+    let held = HeldBatch::new(&held, batch, steps, n).unwrap();
+    let extras = BatchExtras {
+        rotor_speeds0: None,
+        winds: &winds,
+    };
+    let per = (steps + 1) * 12;
+    for model in ModelKind::ALL {
+        let cfg = config(model, Scheme::Ode4, EulerSequence::Zyx, Record::All);
+        let mut previous: Option<(Vec<f64>, Vec<f64>)> = None;
+        for &k in &kernels {
+            let sim = Simulator::new(vehicles[0].clone(), cfg)
+                .unwrap()
+                .with_kernel(k)
+                .unwrap();
+            let run = |threads: usize, range: std::ops::Range<usize>| {
+                let b = range.len();
+                let mut q = vec![0.0; b * per];
+                let mut u = vec![0.0; b * (steps + 1) * n];
+                let w = &winds[range.clone()];
+                let rows: Vec<f64> = (range.start * steps * n..range.end * steps * n)
+                    .map(|i| held.get(i / (steps * n)).speed(i % n, (i / n) % steps, 0.0))
+                    .collect();
+                let input = HeldBatch::new(&rows, b, steps, n).unwrap();
+                let o = sim
+                    .rollout_batch_with_into(
+                        Some(&vehicles[range.clone()]),
+                        &q0[range],
+                        &input,
+                        steps,
+                        &BatchExtras {
+                            rotor_speeds0: None,
+                            winds: w,
+                        },
+                        Some(threads),
+                        &mut q,
+                        Some(&mut u),
+                    )
+                    .unwrap();
+                assert!(o.iter().all(|o| o.is_ok()));
+                (q, u)
+            };
+            let one = run(1, 0..batch);
+            let two = run(2, 0..batch);
+            assert!(one == two, "{model} {k:?}: 1 vs 2 threads");
+            let part = run(2, 3..20);
+            assert!(
+                part.0[..] == one.0[3 * per..20 * per],
+                "{model} {k:?}: a part of the batch"
+            );
+            for b in [0, 1, 2, 3, 36] {
+                let alone = Simulator::new(vehicles[b].clone(), cfg)
+                    .unwrap()
+                    .with_kernel(k)
+                    .unwrap();
+                let (q, u) = alone
+                    .rollout_with(
+                        &q0[b],
+                        &held.get(b),
+                        steps,
+                        &Extras {
+                            rotor_speeds0: None,
+                            wind: winds[b],
+                        },
+                    )
+                    .unwrap();
+                assert!(q[..] == one.0[b * per..(b + 1) * per], "{model} {k:?}: alone vs batch");
+                let un = (steps + 1) * n;
+                assert!(u.unwrap()[..] == one.1[b * un..(b + 1) * un]);
+            }
+            if let Some(p) = &previous {
+                assert!(*p == one, "{model}: kernels differ");
+            }
+            previous = Some(one);
+        }
+    }
+    let _ = extras;
+}
+
+/// Effects rollouts fail as the reference does (a trajectory driven to the singularity), and a
+/// batch mixing ideal and first-order motors is refused naming the vehicle.
+#[test]
+fn effects_rollouts_fail_and_refuse_as_the_reference() {
+    let mut rng = ChaCha8Rng::seed_from_u64(37);
+    let (batch, steps, n) = (9, 200, 4);
+    let vehicles: Vec<Vehicle> = (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+    // Fast pitch rates: some trajectories reach pitch = 90 deg within the rollout.
+    let q0: Vec<State> = (0..batch)
+        .map(|b| {
+            let mut q = State::zeros();
+            q[10] = 2.0 + b as f64;
+            q
+        })
+        .collect();
+    let input = Shared(Sinusoid::paper());
+    for model in ModelKind::ALL {
+        let cfg = config(model, Scheme::Ode3, EulerSequence::Zyx, Record::Every(5));
+        let samples = steps / 5 + 1;
+        let run = |k: Kernel| {
+            let sim = Simulator::new(vehicles[0].clone(), cfg)
+                .unwrap()
+                .with_kernel(k)
+                .unwrap();
+            let mut q = vec![0.0; batch * samples * 12];
+            let mut u = vec![0.0; batch * samples * n];
+            let o = sim
+                .rollout_batch_with_into(
+                    Some(&vehicles),
+                    &q0,
+                    &input,
+                    steps,
+                    &BatchExtras::default(),
+                    None,
+                    &mut q,
+                    Some(&mut u),
+                )
+                .unwrap();
+            (q, u, o)
+        };
+        let (rq, ru, ro) = run(Kernel::Reference);
+        assert!(ro.iter().any(|o| o.is_err()), "{model}: some trajectory must fail");
+        for k in fast_kernels() {
+            let (fq, fu, fo) = run(k);
+            for b in 0..batch {
+                assert_eq!(
+                    format!("{:?}", fo[b]).split('(').next(),
+                    format!("{:?}", ro[b]).split('(').next(),
+                    "{model} {k:?} trajectory {b}"
+                );
+                for s in 0..samples {
+                    let (f, r) = (&fq[(b * samples + s) * 12..][..12], &rq[(b * samples + s) * 12..][..12]);
+                    assert_eq!(f[0].is_nan(), r[0].is_nan(), "{model} {k:?} {b} sample {s}");
+                    let (fu, ru) = (&fu[(b * samples + s) * n..][..n], &ru[(b * samples + s) * n..][..n]);
+                    assert_eq!(fu[0].is_nan(), ru[0].is_nan());
+                }
+            }
+        }
+    }
+    let sim = Simulator::new(vehicles[0].clone(), SimConfig::default()).unwrap();
+    let mut mixed = vehicles.clone();
+    mixed[4].motor = Motor::default();
+    let mut q = vec![0.0; batch * (steps + 1) * 12];
+    let err = sim
+        .rollout_batch_with_into(
+            Some(&mixed),
+            &q0,
+            &input,
+            steps,
+            &BatchExtras::default(),
+            None,
+            &mut q,
+            None,
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("vehicles[4].motor.time_constant"), "{err}");
+    let mut slow = vehicles.clone();
+    slow[2].motor.time_constant = 0.001;
+    let err = sim
+        .rollout_batch_with_into(
+            Some(&slow),
+            &q0,
+            &input,
+            steps,
+            &BatchExtras::default(),
+            None,
+            &mut q,
+            None,
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("vehicles[2].motor.time_constant"), "{err}");
 }

@@ -8,8 +8,8 @@
 
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
-    Error, Extras, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Shared, SimConfig,
-    Simulator, Sinusoid, State, Vehicle, Wind,
+    BatchExtras, Error, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Shared,
+    SimConfig, Simulator, Sinusoid, State, Vehicle, Wind,
 };
 use numpy::{
     IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
@@ -200,6 +200,121 @@ impl PySimulator {
     }
 }
 
+/// What an effects rollout takes besides its inputs and its output.
+struct EffectsRun<'a> {
+    x0: &'a [State],
+    steps: usize,
+    extras: &'a BatchExtras<'a>,
+    threads: Option<usize>,
+    fleet: Option<&'a [Vehicle]>,
+    /// Keep the motor speeds (with first-order motors).
+    return_speeds: bool,
+}
+
+/// The outcome of an effects rollout: the samples (a fresh buffer, or `None` when written into
+/// `out`), the motor speeds, one outcome per trajectory.
+type EffectsOutcome = CoreResult<(
+    Option<Vec<f64>>,
+    Option<Vec<f64>>,
+    Vec<fastrotor_dynamics::Result<()>>,
+)>;
+
+impl PySimulator {
+    /// An effects rollout (GIL released) into a fresh array or into `out` (a C-contiguous
+    /// float64 (B, samples, 12) array, returned), with the motor speeds if `run` asks.
+    fn run_effects<'py, B: InputBatch>(
+        &self,
+        py: Python<'py>,
+        inputs: &B,
+        run: &EffectsRun<'_>,
+        out: Option<Bound<'py, PyArray3<f64>>>,
+    ) -> PyResult<(
+        Bound<'py, PyArray3<f64>>,
+        Option<Bound<'py, PyArray3<f64>>>,
+        Failures,
+    )> {
+        let (batch, steps) = (run.x0.len(), run.steps);
+        let samples = self.inner.samples(steps).map_err(CoreError)?;
+        let n = self.inner.mixer().n_rotors();
+        let motor = match run.fleet {
+            Some(v) => v.first().is_some_and(|v| !v.motor.is_ideal()),
+            None => !self.inner.vehicle().motor.is_ideal(),
+        };
+        let keep = motor && run.return_speeds;
+        let size = batch.saturating_mul(steps);
+        let go = |q: &mut [f64], cancel: Option<fastrotor_dynamics::Cancel>| -> CoreResult<_> {
+            let sim = match cancel {
+                None => std::borrow::Cow::Borrowed(&self.inner),
+                Some(c) => std::borrow::Cow::Owned(self.inner.clone().with_cancel(c)),
+            };
+            let mut speeds = if keep {
+                Some(vec![0.0; batch * samples * n])
+            } else {
+                None
+            };
+            let outcomes = sim.rollout_batch_with_into(
+                run.fleet,
+                run.x0,
+                inputs,
+                steps,
+                run.extras,
+                run.threads,
+                q,
+                speeds.as_deref_mut(),
+            )?;
+            Ok((speeds, outcomes))
+        };
+        let (arr, speeds, outcomes) = match out {
+            None => {
+                let (q, speeds, outcomes) = interruptible(py, size, |cancel| -> EffectsOutcome {
+                    let mut q = vec![0.0; batch * samples * 12];
+                    let (speeds, outcomes) = go(&mut q, cancel)?;
+                    Ok((Some(q), speeds, outcomes))
+                })??;
+                let q = q.expect("a fresh buffer");
+                (q.into_pyarray(py).reshape([batch, samples, 12])?, speeds, outcomes)
+            }
+            Some(arr) => {
+                if arr.shape() != [batch, samples, 12] {
+                    return Err(CoreError(Error::shape(
+                        "out",
+                        format!("({batch}, {samples}, 12)"),
+                        format!("{:?}", arr.shape()),
+                    ))
+                    .into());
+                }
+                let (speeds, outcomes) = {
+                    let mut rw = arr.try_readwrite().map_err(|_| {
+                        CoreError(Error::invalid(
+                            "out",
+                            "a writable array not in use elsewhere",
+                            "a read-only or borrowed array",
+                        ))
+                    })?;
+                    let slice = rw.as_slice_mut().map_err(|_| {
+                        CoreError(Error::shape(
+                            "out",
+                            "a C-contiguous array",
+                            "a non-contiguous array",
+                        ))
+                    })?;
+                    let (_, speeds, outcomes) = interruptible(py, size, |cancel| -> EffectsOutcome {
+                        let (speeds, outcomes) = go(slice, cancel)?;
+                        Ok((None, speeds, outcomes))
+                    })??;
+                    (speeds, outcomes)
+                };
+                (arr, speeds, outcomes)
+            }
+        };
+        let speeds = match speeds {
+            Some(u) => Some(u.into_pyarray(py).reshape([batch, samples, n])?),
+            None => None,
+        };
+        Ok((arr, speeds, failures(py, outcomes)))
+    }
+}
+
 #[pymethods]
 impl PySimulator {
     #[new]
@@ -353,14 +468,15 @@ impl PySimulator {
         }
         out.into_pyarray(py).reshape([x.len(), 12])
     }
-    /// Rollout with the effects of DESIGN.md section 7 (motors, drag, wind), trajectory by
-    /// trajectory on the reference path: `q0` (B, 12); the command one of `u_held`
-    /// (B, N, n), `u_shared` (N, n) or `u_sine` (offset, amplitude, omega, phase);
-    /// `rotor_speeds0` (B, n) or None; the wind one of `wind_held` (B, W, 3) with W = 1
-    /// (constant) or N (held over each step), `wind_sine` (offset, amplitude, omega, phase)
-    /// of 3 each, or neither (calm). Returns ((B, S, 12), motor speeds (B, S, n) or None,
-    /// failures).
-    #[pyo3(signature = (q0, steps, u_held=None, u_shared=None, u_sine=None, rotor_speeds0=None, wind_held=None, wind_sine=None))]
+    /// Rollout with the effects of DESIGN.md section 7 (motors, drag, wind) on the simulator's
+    /// kernel (GIL released): `q0` (B, 12); the command one of `u_held` (B, N, n), `u_shared`
+    /// (N, n) or `u_sine` (offset, amplitude, omega, phase); `rotor_speeds0` (B, n) or None;
+    /// the wind one of `wind_held` (B, W, 3) with W = 1 (constant) or N (held over each step),
+    /// `wind_sine` (offset, amplitude, omega, phase) of 3 each, or neither (calm); `vehicles`
+    /// one per trajectory; `out` a C-contiguous float64 (B, S, 12) array to write into;
+    /// `return_speeds`: keep the motor speeds. Returns ((B, S, 12), motor speeds (B, S, n) or
+    /// None, failures).
+    #[pyo3(signature = (q0, steps, u_held=None, u_shared=None, u_sine=None, rotor_speeds0=None, wind_held=None, wind_sine=None, threads=None, vehicles=None, out=None, return_speeds=true))]
     #[allow(clippy::too_many_arguments, clippy::type_complexity)]
     fn rollout_effects<'py>(
         &self,
@@ -373,6 +489,10 @@ impl PySimulator {
         rotor_speeds0: Option<PyReadonlyArray2<'py, f64>>,
         wind_held: Option<PyReadonlyArray3<'py, f64>>,
         wind_sine: Option<[[f64; 3]; 4]>,
+        threads: Option<usize>,
+        vehicles: Option<FleetArgs<'py>>,
+        out: Option<Bound<'py, PyArray3<f64>>>,
+        return_speeds: bool,
     ) -> PyResult<(
         Bound<'py, PyArray3<f64>>,
         Option<Bound<'py, PyArray3<f64>>>,
@@ -382,8 +502,7 @@ impl PySimulator {
         let batch = x0.len();
         let sim = &self.inner;
         let n = sim.mixer().n_rotors();
-        let samples = sim.samples(steps).map_err(CoreError)?;
-        let motor = !sim.vehicle().motor.is_ideal();
+        let fleet = vehicles.map(|v| v.build()).transpose()?;
         let u0 = match &rotor_speeds0 {
             Some(a) => {
                 if a.shape() != [batch, n] {
@@ -398,8 +517,8 @@ impl PySimulator {
             }
             None => None,
         };
-        let (wind_rows, wind_data) = match &wind_held {
-            Some(w) => {
+        let winds: Vec<Wind<'_>> = match (&wind_held, wind_sine) {
+            (Some(w), _) => {
                 let sh = w.shape();
                 if sh[0] != batch || sh[2] != 3 || !(sh[1] == 1 || sh[1] == steps) {
                     return Err(CoreError(Error::shape(
@@ -409,85 +528,60 @@ impl PySimulator {
                     ))
                     .into());
                 }
-                (sh[1], Some(contiguous(w, "wind")?))
+                let w = contiguous(w, "wind")?;
+                (0..batch)
+                    .map(|b| {
+                        if sh[1] == 1 {
+                            Wind::Constant([w[3 * b], w[3 * b + 1], w[3 * b + 2]])
+                        } else {
+                            Wind::Held(&w[b * steps * 3..(b + 1) * steps * 3])
+                        }
+                    })
+                    .collect()
             }
-            None => (0, None),
+            (None, Some([offset, amplitude, omega, phase])) => vec![Wind::Sinusoid {
+                offset,
+                amplitude,
+                omega,
+                phase,
+            }],
+            (None, None) => Vec::new(),
         };
-        let wind_of = |b: usize| -> Wind<'_> {
-            match (wind_data, wind_sine) {
-                (Some(w), _) if wind_rows == 1 => {
-                    Wind::Constant([w[3 * b], w[3 * b + 1], w[3 * b + 2]])
-                }
-                (Some(w), _) => Wind::Held(&w[b * steps * 3..(b + 1) * steps * 3]),
-                (None, Some([offset, amplitude, omega, phase])) => Wind::Sinusoid {
-                    offset,
-                    amplitude,
-                    omega,
-                    phase,
-                },
-                (None, None) => Wind::Calm,
+        let extras = BatchExtras {
+            rotor_speeds0: u0,
+            winds: &winds,
+        };
+        let effects = EffectsRun {
+            x0: &x0,
+            steps,
+            extras: &extras,
+            threads,
+            fleet: fleet.as_deref(),
+            return_speeds,
+        };
+        match (&u_held, &u_shared, u_sine) {
+            (Some(u), _, _) => {
+                let rows = u.shape()[1];
+                let data = contiguous(u, "u")?;
+                let inputs = HeldBatch::new(data, batch, rows, n).map_err(CoreError)?;
+                self.run_effects(py, &inputs, &effects, out)
             }
-        };
-        let held = match &u_held {
-            Some(u) => Some((u.shape()[1], contiguous(u, "u")?)),
-            None => None,
-        };
-        let shared = match &u_shared {
-            Some(u) => Some(HeldSpeeds::new(contiguous(u, "u")?, u.shape()[1]).map_err(CoreError)?),
-            None => None,
-        };
-        let sine = match u_sine {
-            Some(v) if v.len() == 4 => Some(
-                Sinusoid::new(v[0].clone(), v[1].clone(), v[2].clone(), v[3].clone())
-                    .map_err(CoreError)?,
-            ),
-            Some(_) => {
-                return Err(
-                    CoreError(Error::shape("u", "a sinusoid of 4 arrays", "another")).into(),
-                )
+            (None, Some(u), _) => {
+                let input = HeldSpeeds::new(contiguous(u, "u")?, u.shape()[1]).map_err(CoreError)?;
+                self.run_effects(py, &Shared(input), &effects, out)
             }
-            None => None,
-        };
-        let mut out = vec![0.0; batch * samples * 12];
-        let mut speeds = vec![0.0; if motor { batch * samples * n } else { 0 }];
-        let outcomes = py.detach(|| -> CoreResult<Vec<fastrotor_dynamics::Result<()>>> {
-            let mut outcomes = Vec::with_capacity(batch);
-            for b in 0..batch {
-                let extras = Extras {
-                    rotor_speeds0: u0.map(|u| &u[b * n..(b + 1) * n]),
-                    wind: wind_of(b),
-                };
-                let q = &mut out[b * samples * 12..(b + 1) * samples * 12];
-                let s = motor.then(|| &mut speeds[b * samples * n..(b + 1) * samples * n]);
-                let r = match (&held, &shared, &sine) {
-                    (Some((rows, u)), _, _) => {
-                        HeldSpeeds::new(&u[b * rows * n..(b + 1) * rows * n], n).and_then(|u| {
-                            sim.rollout_with_into(&x0[b], &u, steps, &extras, b, q, s)
-                        })
-                    }
-                    (None, Some(u), _) => sim.rollout_with_into(&x0[b], u, steps, &extras, b, q, s),
-                    (None, None, Some(u)) => {
-                        sim.rollout_with_into(&x0[b], u, steps, &extras, b, q, s)
-                    }
-                    _ => Err(Error::invalid("u", "rotor commands", "None")),
-                };
-                match r {
-                    // Bad arguments fail the call; integration failures fail the trajectory.
-                    Err(e @ (Error::InvalidParameter { .. } | Error::Shape { .. })) => {
-                        return Err(e.into())
-                    }
-                    r => outcomes.push(r),
-                }
+            (None, None, Some(v)) if v.len() == 4 => {
+                let [offset, amplitude, omega, phase]: [Vec<f64>; 4] =
+                    v.try_into().expect("four arrays");
+                let input =
+                    Sinusoid::new(offset, amplitude, omega, phase).map_err(CoreError)?;
+                self.run_effects(py, &Shared(input), &effects, out)
             }
-            Ok(outcomes)
-        })?;
-        let q = out.into_pyarray(py).reshape([batch, samples, 12])?;
-        let u = if motor {
-            Some(speeds.into_pyarray(py).reshape([batch, samples, n])?)
-        } else {
-            None
-        };
-        Ok((q, u, failures(py, outcomes)))
+            (None, None, Some(_)) => {
+                Err(CoreError(Error::shape("u", "a sinusoid of 4 arrays", "another")).into())
+            }
+            _ => Err(CoreError(Error::invalid("u", "rotor commands", "None")).into()),
+        }
     }
 
     /// Derivatives with the effects of DESIGN.md section 7: `q` (M, 12), commands `u` (M, n),

@@ -138,6 +138,18 @@ pub struct FleetArgs<'py> {
     rotor_inertia: PyReadonlyArray1<'py, f64>,
     /// (B,)
     gravity: PyReadonlyArray1<'py, f64>,
+    /// (B,) first-order motor time constants, s (0: ideal)
+    motor_time_constant: PyReadonlyArray1<'py, f64>,
+    /// (B,) rad/s
+    motor_speed_min: PyReadonlyArray1<'py, f64>,
+    /// (B,) rad/s
+    motor_speed_max: PyReadonlyArray1<'py, f64>,
+    /// (B, 3) N s/m
+    drag_linear: PyReadonlyArray2<'py, f64>,
+    /// (B, 3) N s^2/m^2
+    drag_parasitic: PyReadonlyArray2<'py, f64>,
+    /// (B, 2) (k_d, k_z), N s^2/m
+    drag_rotor: PyReadonlyArray2<'py, f64>,
 }
 
 impl FleetArgs<'_> {
@@ -150,15 +162,21 @@ impl FleetArgs<'_> {
             &self.k_drag,
             &self.rotor_inertia,
             &self.gravity,
+            &self.motor_time_constant,
+            &self.motor_speed_min,
+            &self.motor_speed_max,
         ];
         let shape_ok = self.inertia.shape() == [batch, 3, 3]
             && self.positions.shape() == [batch, n, 3]
             && self.spins.shape()[0] == batch
-            && scalars.iter().all(|a| a.len() == batch);
+            && scalars.iter().all(|a| a.len() == batch)
+            && self.drag_linear.shape() == [batch, 3]
+            && self.drag_parasitic.shape() == [batch, 3]
+            && self.drag_rotor.shape() == [batch, 2];
         if !shape_ok {
             return Err(Error::shape(
                 "vehicles",
-                format!("arrays of batch {batch}: inertia (B, 3, 3), positions (B, n, 3), spins (B, n), the others (B,)"),
+                format!("arrays of batch {batch}: inertia (B, 3, 3), positions (B, n, 3), spins (B, n), drag_linear and drag_parasitic (B, 3), drag_rotor (B, 2), the others (B,)"),
                 format!(
                     "inertia {:?}, positions {:?}, spins {:?}",
                     self.inertia.shape(),
@@ -176,6 +194,12 @@ impl FleetArgs<'_> {
         let b = contiguous(&self.k_drag, "k_drag")?;
         let jr = contiguous(&self.rotor_inertia, "rotor_inertia")?;
         let g = contiguous(&self.gravity, "gravity")?;
+        let tau = contiguous(&self.motor_time_constant, "motor_time_constant")?;
+        let u_min = contiguous(&self.motor_speed_min, "motor_speed_min")?;
+        let u_max = contiguous(&self.motor_speed_max, "motor_speed_max")?;
+        let linear = contiguous(&self.drag_linear, "drag_linear")?;
+        let parasitic = contiguous(&self.drag_parasitic, "drag_parasitic")?;
+        let rotor = contiguous(&self.drag_rotor, "drag_rotor")?;
         Ok((0..batch)
             .map(|i| Vehicle {
                 mass: mass[i],
@@ -190,8 +214,16 @@ impl FleetArgs<'_> {
                 k_drag: b[i],
                 rotor_inertia: jr[i],
                 gravity: g[i],
-                motor: Default::default(),
-                drag: Default::default(),
+                motor: Motor {
+                    time_constant: tau[i],
+                    speed_min: u_min[i],
+                    speed_max: u_max[i],
+                },
+                drag: Drag {
+                    linear: [linear[3 * i], linear[3 * i + 1], linear[3 * i + 2]],
+                    parasitic: [parasitic[3 * i], parasitic[3 * i + 1], parasitic[3 * i + 2]],
+                    rotor: [rotor[2 * i], rotor[2 * i + 1]],
+                },
             })
             .collect())
     }

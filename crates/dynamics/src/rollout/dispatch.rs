@@ -19,6 +19,7 @@ use crate::input::InputBatch;
 use crate::lanes::{F64x4, F64x8, Lane};
 use crate::models::ModelKind;
 use crate::sequence::EulerSequence;
+use crate::vehicle::MAX_MOTOR_ROTORS;
 
 /// The fastest fast kernel this CPU runs, if any.
 pub(super) fn best() -> Option<Kernel> {
@@ -57,8 +58,10 @@ pub(super) fn width(kernel: Kernel) -> usize {
 }
 
 /// Integrates the batch of `job` with the fast `kernel` (one of [`Kernel::Avx512`],
-/// [`Kernel::Avx2`], supported by this CPU), writing `samples` (`(batch, samples, 12)`) and one
-/// outcome per trajectory. Runs on the current rayon pool.
+/// [`Kernel::Avx2`], supported by this CPU), writing `samples` (`(batch, samples, 12)`), the
+/// motor speeds (`(batch, samples, n_rotors)`, or empty not to keep them) and one outcome per
+/// trajectory. Runs on the current rayon pool.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn rollout<B: InputBatch>(
     kernel: Kernel,
     model: ModelKind,
@@ -66,6 +69,7 @@ pub(super) fn rollout<B: InputBatch>(
     inputs: &B,
     n_rotors: usize,
     samples: &mut [f64],
+    speeds: &mut [f64],
     outcomes: &mut [Result<()>],
 ) {
     let source = BatchSpeeds {
@@ -74,44 +78,66 @@ pub(super) fn rollout<B: InputBatch>(
     };
     match model {
         ModelKind::NewtonEuler => {
-            by_isa::<NewtonEulerLanes>(kernel, job, &source, samples, outcomes)
+            by_isa::<NewtonEulerLanes>(kernel, job, &source, n_rotors, samples, speeds, outcomes)
         }
         ModelKind::EulerLagrange => {
-            by_isa::<EulerLagrangeLanes>(kernel, job, &source, samples, outcomes)
+            by_isa::<EulerLagrangeLanes>(kernel, job, &source, n_rotors, samples, speeds, outcomes)
         }
-        ModelKind::RevisedEulerLagrange => {
-            by_isa::<RevisedEulerLagrangeLanes>(kernel, job, &source, samples, outcomes)
-        }
+        ModelKind::RevisedEulerLagrange => by_isa::<RevisedEulerLagrangeLanes>(
+            kernel, job, &source, n_rotors, samples, speeds, outcomes,
+        ),
         // `Simulator::kernel` resolves to the reference path for it.
         ModelKind::NewtonEulerQuat => unreachable!("no fast kernel integrates 'ne-quat'"),
     }
 }
 
+/// The kernels with the effects of docs/design.md section 7 hold `[x, u]` in a state of
+/// [`SMALL_MOTOR_STATE`] components for up to 4 motors with the paper's sequence (the common
+/// quadrotor), else of [`MOTOR_STATE`] (any vehicle); the kernels without them, the paper's 12.
+const SMALL_MOTOR_STATE: usize = 16;
+/// See [`SMALL_MOTOR_STATE`].
+const MOTOR_STATE: usize = 12 + MAX_MOTOR_ROTORS;
+
 fn by_isa<M: LaneModel>(
     kernel: Kernel,
     job: &Job<'_>,
     source: &dyn SpeedSource,
+    n_rotors: usize,
     samples: &mut [f64],
+    speeds: &mut [f64],
     outcomes: &mut [Result<()>],
 ) {
     assert!(
         supported(kernel) && width(kernel) > 1,
         "{kernel:?} unsupported"
     );
+    let motors = job.effects.map_or(0, |e| if e.motor() { n_rotors } else { 0 });
     // The paper's sequence gets kernels with its axes folded in at compile time; the other
     // eleven share kernels that read them at run time.
-    if job.options.sequence == EulerSequence::Zyx {
-        isa::<M, true>(kernel, job, source, samples, outcomes)
-    } else {
-        isa::<M, false>(kernel, job, source, samples, outcomes)
+    let zyx = job.options.sequence == EulerSequence::Zyx;
+    match (job.effects.is_some(), zyx) {
+        (false, true) => isa::<M, true, 12, false>(kernel, job, source, samples, speeds, outcomes),
+        (false, false) => {
+            isa::<M, false, 12, false>(kernel, job, source, samples, speeds, outcomes)
+        }
+        (true, true) if motors + 12 <= SMALL_MOTOR_STATE => {
+            isa::<M, true, SMALL_MOTOR_STATE, true>(kernel, job, source, samples, speeds, outcomes)
+        }
+        (true, true) => {
+            isa::<M, true, MOTOR_STATE, true>(kernel, job, source, samples, speeds, outcomes)
+        }
+        (true, false) => {
+            isa::<M, false, MOTOR_STATE, true>(kernel, job, source, samples, speeds, outcomes)
+        }
     }
 }
 
-fn isa<M: LaneModel, const ZYX: bool>(
+fn isa<M: LaneModel, const ZYX: bool, const D: usize, const FX: bool>(
     kernel: Kernel,
     job: &Job<'_>,
     source: &dyn SpeedSource,
     samples: &mut [f64],
+    speeds: &mut [f64],
     outcomes: &mut [Result<()>],
 ) {
     // A batch of at most 4 runs on 4-wide lanes even where 8-wide ones exist: a single
@@ -124,10 +150,11 @@ fn isa<M: LaneModel, const ZYX: bool>(
                 job,
                 source,
                 samples,
+                speeds,
                 outcomes,
-                |job, source, first, o, r| {
+                |job, source, first, o, s, r| {
                     // SAFETY: `supported` checked the CPU's features.
-                    unsafe { task_avx512::<M, ZYX>(job, source, first, o, r) }
+                    unsafe { task_avx512::<M, ZYX, D, FX>(job, source, first, o, s, r) }
                 },
             )
         }
@@ -137,10 +164,11 @@ fn isa<M: LaneModel, const ZYX: bool>(
                 job,
                 source,
                 samples,
+                speeds,
                 outcomes,
-                |job, source, first, o, r| {
+                |job, source, first, o, s, r| {
                     // SAFETY: as below.
-                    unsafe { task_avx2::<M, ZYX, true>(job, source, first, o, r) }
+                    unsafe { task_avx2::<M, ZYX, true, D, FX>(job, source, first, o, s, r) }
                 },
             )
         }
@@ -148,37 +176,40 @@ fn isa<M: LaneModel, const ZYX: bool>(
             job,
             source,
             samples,
+            speeds,
             outcomes,
-            |job, source, first, o, r| {
+            |job, source, first, o, s, r| {
                 // SAFETY: as above (AVX-512 implies AVX2 and FMA here).
-                unsafe { task_avx2::<M, ZYX, false>(job, source, first, o, r) }
+                unsafe { task_avx2::<M, ZYX, false, D, FX>(job, source, first, o, s, r) }
             },
         ),
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (kernel, job, source, samples, outcomes);
+    let _ = (kernel, job, source, samples, speeds, outcomes);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx,fma,bmi1,bmi2,popcnt")]
-fn task_avx512<M: LaneModel, const ZYX: bool>(
+fn task_avx512<M: LaneModel, const ZYX: bool, const D: usize, const FX: bool>(
     job: &Job<'_>,
     source: &dyn SpeedSource,
     first: usize,
     samples: &mut [f64],
+    speeds: &mut [f64],
     outcomes: &mut [Result<()>],
 ) {
-    task::<M, F64x8, ZYX, false>(job, source, first, samples, outcomes)
+    task::<M, F64x8, ZYX, false, D, FX>(job, source, first, samples, speeds, outcomes)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
-fn task_avx2<M: LaneModel, const ZYX: bool, const SOLO: bool>(
+fn task_avx2<M: LaneModel, const ZYX: bool, const SOLO: bool, const D: usize, const FX: bool>(
     job: &Job<'_>,
     source: &dyn SpeedSource,
     first: usize,
     samples: &mut [f64],
+    speeds: &mut [f64],
     outcomes: &mut [Result<()>],
 ) {
-    task::<M, F64x4, ZYX, SOLO>(job, source, first, samples, outcomes)
+    task::<M, F64x4, ZYX, SOLO, D, FX>(job, source, first, samples, speeds, outcomes)
 }

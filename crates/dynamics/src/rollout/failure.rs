@@ -192,11 +192,40 @@ fn finite_lanes<L: Lane>(x: &[L; 12]) -> u32 {
 }
 
 impl TaskOutput<'_> {
-    /// Stops the task's trajectory `local` with `error`: its samples NaN from `slot` on.
+    /// Stops the task's trajectory `local` with `error`: its samples (and motor speeds) NaN
+    /// from `slot` on.
     pub(super) fn stop(&mut self, local: usize, slot: usize, error: Error) {
         self.outcomes[local] = Err(error);
         let per = self.per;
         self.samples[local * per + slot * 12..(local + 1) * per].fill(f64::NAN);
+        let (per, n) = (self.per_speeds, self.rotors);
+        if per > 0 {
+            self.speeds[local * per + slot * n..(local + 1) * per].fill(f64::NAN);
+        }
+    }
+
+    /// Stops the lanes `lanes` (bits) of the chunk whose lane `l` holds the task's trajectory
+    /// `chunk_start + l` at sample `slot`, ending step `step`, as non-finite (a motor speed
+    /// that is not finite).
+    #[cold]
+    #[inline(never)]
+    pub(super) fn stop_non_finite<L: Lane>(
+        &mut self,
+        lanes: u32,
+        chunk_start: usize,
+        slot: usize,
+        step: usize,
+        dt: f64,
+    ) {
+        for l in (0..L::W).filter(|&l| lanes & (1 << l) != 0) {
+            let local = chunk_start + l;
+            let error = Error::NonFinite {
+                trajectory: self.first_reported + local,
+                step,
+                time: step as f64 * dt,
+            };
+            self.stop(local, slot, error);
+        }
     }
 
     /// Stops the lanes `lanes` (bits, a subset of `verdict.failing`) of the chunk whose lane

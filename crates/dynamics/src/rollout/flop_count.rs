@@ -148,6 +148,15 @@ impl Lane for Counted {
         bump(|c| &mut c.other);
         Self(self.0.abs())
     }
+    fn sqrt(self) -> Self {
+        bump(|c| &mut c.div);
+        Self(self.0.sqrt())
+    }
+    fn clamp(self, lo: Self, hi: Self) -> Self {
+        bump(|c| &mut c.other);
+        bump(|c| &mut c.other);
+        Self(self.0.clamp(lo.0, hi.0))
+    }
     fn lt(self, o: Self) -> u32 {
         bump(|c| &mut c.other);
         u32::from(self.0 < o.0)
@@ -190,13 +199,13 @@ pub fn flop_counts() -> Vec<ModelFlops> {
             let mixer = take();
             let _ = match model {
                 ModelKind::NewtonEuler => {
-                    NewtonEulerLanes::derivative(&p, &options, &ax, &x, &t, &d)
+                    NewtonEulerLanes::derivative::<Counted, false>(&p, &options, &ax, &x, &t, &d, None)
                 }
                 ModelKind::EulerLagrange => {
-                    EulerLagrangeLanes::derivative(&p, &options, &ax, &x, &t, &d)
+                    EulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, &x, &t, &d, None)
                 }
                 ModelKind::RevisedEulerLagrange => {
-                    RevisedEulerLagrangeLanes::derivative(&p, &options, &ax, &x, &t, &d)
+                    RevisedEulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, &x, &t, &d, None)
                 }
                 // ModelKind::ALL, the lane models, leaves it out.
                 ModelKind::NewtonEulerQuat => unreachable!("no lane model"),
@@ -217,13 +226,13 @@ pub fn flop_counts() -> Vec<ModelFlops> {
                 let t = Trig::of([xi[3], xi[4], xi[5]]);
                 match model {
                     ModelKind::NewtonEuler => {
-                        NewtonEulerLanes::derivative(&p, &options, &ax, xi, &t, &d)
+                        NewtonEulerLanes::derivative::<Counted, false>(&p, &options, &ax, xi, &t, &d, None)
                     }
                     ModelKind::EulerLagrange => {
-                        EulerLagrangeLanes::derivative(&p, &options, &ax, xi, &t, &d)
+                        EulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, xi, &t, &d, None)
                     }
                     ModelKind::RevisedEulerLagrange => {
-                        RevisedEulerLagrangeLanes::derivative(&p, &options, &ax, xi, &t, &d)
+                        RevisedEulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, xi, &t, &d, None)
                     }
                     ModelKind::NewtonEulerQuat => unreachable!("no lane model"),
                 }

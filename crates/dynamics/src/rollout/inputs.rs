@@ -216,6 +216,12 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
         }
     }
 
+    /// Rotor `rotor`'s speed (the command) at stage `stage`, from the speeds last evaluated.
+    #[inline(always)]
+    pub(super) fn command(&self, stage: usize, rotor: usize) -> L {
+        self.speeds[self.nodes.node[stage] * self.n_rotors + rotor]
+    }
+
     /// The drive of each stage through `vehicle`'s mixer, from the speeds last evaluated.
     #[inline(always)]
     pub(super) fn mix(&self, vehicle: &VehicleLanes<L>, drives: &mut [Drive<L>]) {

@@ -17,6 +17,7 @@ use super::kinematics::{
     add, axpy, cross, cross_unit, dot, mat_vec, scale, sub, unit, unit_cross, Kinematics,
     SequenceAxes, Vec3,
 };
+use super::lane_effects::EffectLanes;
 use crate::lanes::Lane;
 use crate::models::{body_torque_lanes, ModelOptions};
 use crate::sequence::Trig;
@@ -103,14 +104,18 @@ pub trait LaneModel: Copy + Send + Sync + 'static {
         x: &LaneState<L>,
         trig: &Trig<L>,
     ) -> LaneState<L>;
-    /// Native time derivative at `x` (sines and cosines `trig`) of `vehicle` under `drive`.
-    fn derivative<L: Lane>(
+    /// Native time derivative at `x` (sines and cosines `trig`) of `vehicle` under `drive`;
+    /// with `FX` (the kernels with the effects of docs/design.md section 7) and `effects`, the
+    /// drag of `effects` under the wind and rotor sums of `drive` too. Without `FX` the drag
+    /// is compiled out: the kernels of the paper's models carry none of it.
+    fn derivative<L: Lane, const FX: bool>(
         vehicle: &VehicleLanes<L>,
         options: &ModelOptions,
         axes: &SequenceAxes,
         x: &LaneState<L>,
         trig: &Trig<L>,
         drive: &Drive<L>,
+        effects: Option<&EffectLanes<L>>,
     ) -> LaneState<L>;
 }
 
@@ -145,15 +150,17 @@ impl LaneModel for NewtonEulerLanes {
     }
 
     /// `p_dot = R v`, `eta_dot = W^-1 omega` (eq. 10), `v_dot = (T/m) e3 - omega x v - g R^T e3`
-    /// (eq. 3), `omega_dot = J^-1 (M + M_g - omega x J omega)` (eq. 2).
+    /// (eq. 3), `omega_dot = J^-1 (M + M_g - omega x J omega)` (eq. 2); with drag (section 7)
+    /// `v_dot += (F_b + R^T F_w) / m` and the drag moment joins `M`.
     #[inline(always)]
-    fn derivative<L: Lane>(
+    fn derivative<L: Lane, const FX: bool>(
         vehicle: &VehicleLanes<L>,
         options: &ModelOptions,
         axes: &SequenceAxes,
         x: &LaneState<L>,
         trig: &Trig<L>,
         drive: &Drive<L>,
+        effects: Option<&EffectLanes<L>>,
     ) -> LaneState<L> {
         let [_, _, v, omega] = split(x);
         let k = Kinematics::new(axes, trig);
@@ -162,7 +169,24 @@ impl LaneModel for NewtonEulerLanes {
         let r_t_e3 = k.r_t_e3();
         let mut v_dot = axpy(&r_t_e3, -vehicle.gravity, &cross(&v, &omega));
         v_dot[2] = drive.thrust.mul_add(vehicle.inv_mass, v_dot[2]);
-        let m = body_torque_lanes(vehicle.rotor_inertia, options, &omega, drive);
+        let mut m = body_torque_lanes(vehicle.rotor_inertia, options, &omega, drive);
+        if let (true, Some(fx)) = (FX, effects) {
+            if fx.any_drag {
+                let f = fx.drag(
+                    drive,
+                    #[inline(always)]
+                    |w| k.r_t_mul(w),
+                    &p_dot,
+                    &v,
+                    &omega,
+                );
+                let world = k.r_t_mul(f.world_force);
+                for j in 0..3 {
+                    v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);
+                }
+                m = add(&m, &f.moment);
+            }
+        }
         let gyro = cross(&omega, &mat_vec(&vehicle.inertia, &omega));
         let omega_dot = mat_vec(&vehicle.inertia_inv, &sub(&m, &gyro));
         join(p_dot, eta_dot, v_dot, omega_dot)
@@ -176,14 +200,19 @@ impl LaneModel for NewtonEulerLanes {
 /// `W_dot eta_dot = (omega x e_c) eta_dot1 + x2 eta_dot2`, `x2 = eta_dot3 R_c^T dg/d eta2`;
 /// `sum_k (dW/d eta_k)^T h eta_dot_k = W^T (e_c x h) eta_dot1 + (0, 0, R_c^T dg/d eta2 . h) eta_dot2`;
 /// `1/2 grad = ((omega x e_c) . h, x2 . h, 0)`; `C eta_dot = that sum + W^T J W_dot eta_dot - 1/2 grad`.
+///
+/// With drag (section 7): the drag moment joins `M` before `W^T` (r-E-L) and
+/// `(R F_b + F_w) / m` joins `p_ddot`.
 #[inline(always)]
-fn lagrange<L: Lane>(
+#[allow(clippy::too_many_arguments)]
+fn lagrange<L: Lane, const FX: bool>(
     vehicle: &VehicleLanes<L>,
     options: &ModelOptions,
     axes: &SequenceAxes,
     x: &LaneState<L>,
     trig: &Trig<L>,
     drive: &Drive<L>,
+    effects: Option<&EffectLanes<L>>,
     revised: bool,
 ) -> LaneState<L> {
     let [_, _, p_dot, eta_dot] = split(x);
@@ -205,7 +234,23 @@ fn lagrange<L: Lane>(
         ),
         &half_grad,
     );
-    let m = body_torque_lanes(vehicle.rotor_inertia, options, &omega, drive);
+    let mut m = body_torque_lanes(vehicle.rotor_inertia, options, &omega, drive);
+    let mut drag_force = None;
+    if let (true, Some(fx)) = (FX, effects) {
+        if fx.any_drag {
+            let v = k.r_t_mul(p_dot);
+            let f = fx.drag(
+                drive,
+                #[inline(always)]
+                |w| k.r_t_mul(w),
+                &p_dot,
+                &v,
+                &omega,
+            );
+            m = add(&m, &f.moment);
+            drag_force = Some(add(&k.r_mul(f.body_force), &f.world_force));
+        }
+    }
     let tau = if revised { k.w_t_mul(&m) } else { m };
     // eta_ddot = J_R^-1 (tau - C eta_dot) with J_R = W^T J W applied as W^-1 J^-1 W^-T: the
     // same matrix, without forming J_R (whose condition number grows as 1/det W^2) or
@@ -215,6 +260,9 @@ fn lagrange<L: Lane>(
     // world_acceleration: (T/m) R e3 - g e3
     let mut p_ddot = scale(&k.r_mul(unit(2)), drive.thrust * vehicle.inv_mass);
     p_ddot[2] = p_ddot[2] - vehicle.gravity;
+    if let Some(f) = drag_force {
+        p_ddot = axpy(&f, vehicle.inv_mass, &p_ddot);
+    }
     join(p_dot, eta_dot, p_ddot, eta_ddot)
 }
 
@@ -244,15 +292,16 @@ macro_rules! lagrange_model {
             }
 
             #[inline(always)]
-            fn derivative<L: Lane>(
+            fn derivative<L: Lane, const FX: bool>(
                 vehicle: &VehicleLanes<L>,
                 options: &ModelOptions,
                 axes: &SequenceAxes,
                 x: &LaneState<L>,
                 trig: &Trig<L>,
                 drive: &Drive<L>,
+                effects: Option<&EffectLanes<L>>,
             ) -> LaneState<L> {
-                lagrange(vehicle, options, axes, x, trig, drive, $revised)
+                lagrange::<L, FX>(vehicle, options, axes, x, trig, drive, effects, $revised)
             }
         }
     };
@@ -294,7 +343,7 @@ mod tests {
         let rl: Vec<F64x4> = (0..n).map(|i| F64x4::from_fn(|l| u_dot[l][i])).collect();
         let d = mix(&p.rotors, |i| ul[i], |i| rl[i], opts.rotor_acceleration);
         let t = Trig::of([x[3], x[4], x[5]]);
-        let xd = M::derivative(&p, opts, &ax, &x, &t, &d);
+        let xd = M::derivative::<F64x4, false>(&p, opts, &ax, &x, &t, &d, None);
         let xd = xd.map(|v| v.to_array());
         std::array::from_fn(|l| State::from_fn(|i, _| xd[i][l]))
     }

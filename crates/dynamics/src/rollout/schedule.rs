@@ -21,15 +21,17 @@ pub(super) const GROUP: usize = 8;
 const STREAMS: usize = 32;
 
 /// One task, compiled for an instruction set: trajectories `first ..` of the job, their
-/// samples and outcomes.
-pub(super) type TaskFn = fn(&Job<'_>, &dyn SpeedSource, usize, &mut [f64], &mut [Result<()>]);
+/// samples, motor speeds and outcomes.
+pub(super) type TaskFn =
+    fn(&Job<'_>, &dyn SpeedSource, usize, &mut [f64], &mut [f64], &mut [Result<()>]);
 
-/// Runs the tasks of `job` over `L`-wide chunks: `samples` is `(batch, samples, 12)`, one outcome
-/// per trajectory.
+/// Runs the tasks of `job` over `L`-wide chunks: `samples` is `(batch, samples, 12)`, `speeds`
+/// `(batch, samples, n_rotors)` or empty, one outcome per trajectory.
 pub(super) fn run_tasks<L: Lane>(
     job: &Job<'_>,
     source: &dyn SpeedSource,
     samples: &mut [f64],
+    speeds: &mut [f64],
     outcomes: &mut [Result<()>],
     task: TaskFn,
 ) {
@@ -38,6 +40,7 @@ pub(super) fn run_tasks<L: Lane>(
         return;
     }
     let per = samples.len() / batch;
+    let per_speeds = speeds.len() / batch;
     // Two tasks per thread or more (a task evaluates a shared input once per step for all its
     // chunks, so fewer, larger tasks cost less), at most GROUP chunks each, and at most STREAMS
     // memory streams: a stored trajectory is an output stream, a per-trajectory input an input
@@ -57,21 +60,30 @@ pub(super) fn run_tasks<L: Lane>(
     let n = group * L::W;
     if batch <= n {
         // One task: run it here rather than hand it to the pool and wait.
-        return task(job, source, 0, samples, outcomes);
+        return task(job, source, 0, samples, speeds, outcomes);
     }
+    let tasks = batch.div_ceil(n);
+    // Each task's motor speeds (empty slices when they are not kept).
+    let mut speed_parts: Vec<&mut [f64]> = if per_speeds == 0 {
+        (0..tasks).map(|_| <&mut [f64]>::default()).collect()
+    } else {
+        speeds.chunks_mut(n * per_speeds).collect()
+    };
     if threads == 1 {
-        for (t, (o, r)) in samples
+        for (t, ((o, s), r)) in samples
             .chunks_mut(n * per)
+            .zip(speed_parts.iter_mut())
             .zip(outcomes.chunks_mut(n))
             .enumerate()
         {
-            task(job, source, t * n, o, r);
+            task(job, source, t * n, o, s, r);
         }
         return;
     }
     samples
         .par_chunks_mut(n * per)
+        .zip(speed_parts.par_iter_mut())
         .zip(outcomes.par_chunks_mut(n))
         .enumerate()
-        .for_each(|(t, (o, r))| task(job, source, t * n, o, r));
+        .for_each(|(t, ((o, s), r))| task(job, source, t * n, o, s, r));
 }

@@ -22,8 +22,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::failure::SampleCheck;
-use super::inputs::{SpeedSource, TaskSpeeds};
+use super::inputs::{Nodes, SpeedSource, TaskSpeeds};
 use super::kinematics::SequenceAxes;
+use super::lane_effects::{EffectLanes, WindLanes};
 use super::lane_models::{LaneModel, LaneState, VehicleLanes};
 use super::schedule::GROUP;
 use super::Record;
@@ -32,7 +33,8 @@ use crate::lanes::{Lane, Shuffle};
 use crate::models::{ModelOptions, State};
 use crate::scheme::{Tableau, MAX_STAGES};
 use crate::sequence::{EulerSequence, Trig};
-use crate::vehicle::{Drive, RigidBody, Vehicle};
+use crate::effects::Wind;
+use crate::vehicle::{mix, Drive, RigidBody, Vehicle};
 
 /// Which vehicle each trajectory flies.
 #[derive(Clone, Copy, Debug)]
@@ -75,17 +77,61 @@ pub(crate) struct Job<'a> {
     pub first: usize,
     /// Polled every [`POLL_STEPS`](crate::cancel::POLL_STEPS) steps.
     pub cancel: &'a crate::Cancel,
+    /// Motors, drag and wind (`None`: the paper's models, on the kernels without them).
+    pub effects: Option<&'a EffectsJob<'a>>,
+}
+
+/// The effects of docs/design.md section 7 in a job (`None` in [`Job::effects`]: the paper's
+/// models, on kernels that carry none of it).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct EffectsJob<'a> {
+    /// The wind: none (calm), one for every trajectory, or one per trajectory.
+    pub winds: &'a [Wind<'a>],
+    /// The motor speeds at `t = 0`, row-major `(batch, n_rotors)`, rad/s; empty with ideal
+    /// motors (then the speeds are the commands and are no states).
+    pub u0: &'a [f64],
+}
+
+impl<'a> EffectsJob<'a> {
+    /// Trajectory `b`'s wind.
+    pub(super) fn wind(&self, b: usize) -> Wind<'a> {
+        match self.winds.len() {
+            0 => Wind::Calm,
+            1 => self.winds[0],
+            _ => self.winds[b],
+        }
+    }
+
+    /// Whether the motor speeds are states (first-order motors).
+    pub(super) fn motor(&self) -> bool {
+        !self.u0.is_empty()
+    }
 }
 
 /// One task: the job's trajectories `first .. first + outcomes.len()` (at most `GROUP * W`),
-/// writing their `samples` (`(trajectories, samples, 12)`) and `outcomes`; `SOLO`: a single
-/// trajectory (in every lane).
+/// writing their `samples` (`(trajectories, samples, 12)`), motor `speeds`
+/// (`(trajectories, samples, n_rotors)`, or empty not to keep them) and `outcomes`; `SOLO`: a
+/// single trajectory (in every lane).
+///
+/// The state of a chunk has `D` components per lane: the model's native state in `0..12` and,
+/// with first-order motors, the motor speeds in `12..12 + n_rotors` (docs/design.md section 7:
+/// the rollout's state is `[q, u]`, integrated by the same tableau; `D >= 12 + n_rotors`, the
+/// rest stays zero). `FX`: the kernel carries the effects of [`EffectsJob`] (motors, drag,
+/// wind); without it (`D = 12`) it is the paper's models alone, with no trace of them.
 #[inline(always)]
-pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
+pub(super) fn task<
+    M: LaneModel,
+    L: Shuffle,
+    const ZYX: bool,
+    const SOLO: bool,
+    const D: usize,
+    const FX: bool,
+>(
     job: &Job<'_>,
     source: &dyn SpeedSource,
     first: usize,
     samples: &mut [f64],
+    speeds_out: &mut [f64],
     outcomes: &mut [Result<()>],
 ) {
     let w = L::W;
@@ -98,7 +144,13 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
     let count = outcomes.len();
     let chunks = count.div_ceil(w);
     let (tab, h) = (job.tableau, job.dt);
-    let mut out = TaskOutput::new(samples, outcomes, job.first + first);
+    let n_rotors = job.fleet.get(first).1.n_rotors();
+    let fx = if FX { job.effects } else { None };
+    // With first-order motors the speeds are states: rows 12..12 + n of the chunk's state.
+    let motor = fx.is_some_and(|e| e.motor());
+    let motor_rows = if motor { n_rotors } else { 0 };
+    assert!(D >= 12 + motor_rows, "a {D}-component state holds no {motor_rows} motor speeds");
+    let mut out = TaskOutput::new(samples, speeds_out, motor_rows, outcomes, job.first + first);
     // Lane l of chunk c is trajectory trajectories[c][l] (index in the job), the tail
     // repeating the last one.
     let trajectories: [[usize; 8]; GROUP] =
@@ -106,24 +158,49 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
     let vehicles: Vec<VehicleLanes<L>> = (0..chunks)
         .map(|c| VehicleLanes::new(|l| job.fleet.get(trajectories[c][l])))
         .collect();
+    let (effects, winds): (Vec<EffectLanes<L>>, Vec<WindLanes<'_, L>>) = match fx {
+        Some(e) => (0..chunks)
+            .map(|c| {
+                let t = &trajectories[c];
+                (
+                    EffectLanes::new(|l| job.fleet.get(t[l]).1),
+                    WindLanes::new(|l| e.wind(t[l])),
+                )
+            })
+            .unzip(),
+        None => (Vec::new(), Vec::new()),
+    };
     let check = SampleCheck::<L>::new(seq, job.dt, job.tol);
     // Bit l of alive[c]: lane l of chunk c is a trajectory still running.
     let mut alive = [0u32; GROUP];
-    // The chunks' native states, and the singularity measures of their previous samples.
-    let mut x = [[L::splat(0.0); 12]; GROUP];
+    // The chunks' states, and the singularity measures of their previous samples.
+    let mut x = [[L::splat(0.0); D]; GROUP];
     let mut measure = [L::splat(0.0); GROUP];
     // Their middle angles (the resolution test).
     let mut eta2 = [L::splat(0.0); GROUP];
     for c in 0..chunks {
         let lanes = w.min(count - c * w);
-        (alive[c], x[c]) = start::<M, L>(job, &axes, &trajectories[c], lanes, c * w, &mut out);
+        (alive[c], x[c]) =
+            start::<M, L, D>(job, &axes, &trajectories[c], lanes, c * w, motor_rows, &mut out);
     }
     let shared = source.shared();
-    let n_rotors = job.fleet.get(first).1.n_rotors();
+    // With motors the rotor accelerations are the motor's, not the input's.
     let with_rate = job.options.rotor_acceleration;
     let nodes = &tab.c[..tab.stages];
     let chunk_trajectories = &trajectories[..chunks];
-    let mut speeds = TaskSpeeds::new(source, chunk_trajectories, w, n_rotors, nodes, with_rate);
+    let mut speeds = TaskSpeeds::new(
+        source,
+        chunk_trajectories,
+        w,
+        n_rotors,
+        nodes,
+        with_rate && !motor,
+    );
+    let wind_nodes = Nodes::new(nodes);
+    let mut wind = [[L::splat(0.0); 3]; MAX_STAGES];
+    // One wind for the whole task (calm, or the same for every trajectory): evaluated once per
+    // step, not per chunk.
+    let same_wind = WindLanes::same(&winds);
     // With a shared input and a shared vehicle, every chunk has the same drive: mixed once.
     let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
     // (Evaluating a shared input a step ahead, off the chain of the step, measured no faster.)
@@ -144,9 +221,12 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
         let last = k == job.steps;
         stage_times(tab, k, h, &mut times);
         let times = &times[..tab.stages];
+        if FX && same_wind && !last {
+            winds[0].at(&wind_nodes, k, times, &mut wind);
+        }
         if shared && !last {
             speeds.evaluate(0, k, times);
-            if same_drive {
+            if same_drive && !motor {
                 speeds.mix(&vehicles[0], drives);
             }
         }
@@ -157,21 +237,31 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
             }
             any_alive = true;
             let xc = x[c];
+            let native = head(&xc);
             let trig = Trig::of_lanes::<SOLO>([xc[3], xc[4], xc[5]]);
             let m = check.measure(&trig);
             if k > 0 {
-                let verdict = check.check(&xc, m, (measure[c], eta2[c]), k);
+                let verdict = check.check(&native, m, (measure[c], eta2[c]), k);
                 let stopped = alive[c] & verdict.failing;
                 if stopped != 0 {
                     out.stop_lanes(&check, &verdict, stopped, c * w, slot);
                     alive[c] &= !stopped;
+                }
+                if motor {
+                    // As the reference: a non-finite motor speed stops the trajectory too.
+                    let stopped = alive[c] & !finite_rows(&xc, 12, motor_rows);
+                    if stopped != 0 {
+                        out.stop_non_finite::<L>(stopped, c * w, slot, k, job.dt);
+                        alive[c] &= !stopped;
+                    }
                 }
             }
             measure[c] = m;
             eta2[c] = xc[4];
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
-                out.write_lanes(&M::q_from_native(&axes, &xc, &trig), alive[c], c * w, slot);
+                out.write_lanes(&M::q_from_native(&axes, &native, &trig), alive[c], c * w, slot);
+                out.write_speeds(&xc, alive[c], c * w, slot);
             }
             if last {
                 continue;
@@ -179,24 +269,67 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
             if !shared {
                 speeds.evaluate(c, k, times);
             }
-            if !same_drive {
+            if !same_drive && !motor {
                 speeds.mix(&vehicles[c], drives);
             }
+            if FX && !same_wind {
+                winds[c].at(&wind_nodes, k, times, &mut wind);
+            }
             let vehicle = &vehicles[c];
+            let effect = effects.get(c);
+            let speeds = &speeds;
+            let (drives, wind) = (&*drives, &wind);
             // Inlined, as every closure here: a closure left out of line would be compiled
             // without the kernel's target features.
             x[c] = tab.step_lanes(
                 h,
                 &xc,
                 #[inline(always)]
-                |i, xi| {
+                |i, zi| {
+                    let xi = head(zi);
                     // Stage 1 evaluates at x itself, whose sines and cosines are at hand.
                     let trig = if i == 0 {
                         trig
                     } else {
                         Trig::of_lanes::<SOLO>([xi[3], xi[4], xi[5]])
                     };
-                    M::derivative(vehicle, &job.options, &axes, xi, &trig, &drives[i])
+                    let mut zd = [L::splat(0.0); D];
+                    let xd = match effect {
+                        Some(fx) if FX => {
+                            let drive = effect_drive::<L, D>(
+                                fx,
+                                vehicle,
+                                speeds,
+                                &drives[i],
+                                zi,
+                                &mut zd,
+                                i,
+                                motor_rows,
+                                with_rate,
+                                wind[i],
+                            );
+                            M::derivative::<L, true>(
+                                vehicle,
+                                &job.options,
+                                &axes,
+                                &xi,
+                                &trig,
+                                &drive,
+                                Some(fx),
+                            )
+                        }
+                        _ => M::derivative::<L, false>(
+                            vehicle,
+                            &job.options,
+                            &axes,
+                            &xi,
+                            &trig,
+                            &drives[i],
+                            None,
+                        ),
+                    };
+                    zd[..12].copy_from_slice(&xd);
+                    zd
                 },
             );
         }
@@ -209,20 +342,92 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
     }
 }
 
+/// The drive of stage `i` with the effects of docs/design.md section 7: with first-order motors
+/// (`motor_rows` of them, the state `z` holding their speeds in rows `12..`) the mixer of the
+/// motor speeds and their rates `u_dot_i = (clamp(u_cmd_i) - u_i) / tau_m` (written into rows
+/// `12..` of `z_dot`), else `commanded` (the mixer of the commands); then the rotor-drag sums
+/// and the wind.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn effect_drive<L: Shuffle, const D: usize>(
+    fx: &EffectLanes<L>,
+    vehicle: &VehicleLanes<L>,
+    speeds: &TaskSpeeds<'_, L>,
+    commanded: &Drive<L>,
+    z: &[L; D],
+    z_dot: &mut [L; D],
+    i: usize,
+    motor_rows: usize,
+    with_rate: bool,
+    wind: [L; 3],
+) -> Drive<L> {
+    let mut drive = if motor_rows > 0 {
+        for r in 0..motor_rows {
+            z_dot[12 + r] = fx.motor_rate(speeds.command(i, r), z[12 + r]);
+        }
+        let mut d = mix(
+            &vehicle.rotors,
+            #[inline(always)]
+            |r| z[12 + r],
+            #[inline(always)]
+            |r| z_dot[12 + r],
+            with_rate,
+        );
+        fx.rotor_sums(
+            #[inline(always)]
+            |r| z[12 + r],
+            &mut d,
+        );
+        d
+    } else {
+        let mut d = *commanded;
+        fx.rotor_sums(
+            #[inline(always)]
+            |r| speeds.command(i, r),
+            &mut d,
+        );
+        d
+    };
+    drive.wind = wind;
+    drive
+}
+
+/// Components `0..12` of a chunk's state: the model's native state.
+#[inline(always)]
+fn head<L: Lane, const D: usize>(z: &[L; D]) -> LaneState<L> {
+    let mut x = [L::splat(0.0); 12];
+    x.copy_from_slice(&z[..12]);
+    x
+}
+
+/// Bit `l` set where rows `from..from + count` of lane `l` are all finite.
+#[inline(always)]
+fn finite_rows<L: Lane, const D: usize>(z: &[L; D], from: usize, count: usize) -> u32 {
+    let zero = L::splat(0.0);
+    let mut acc = zero;
+    for i in from..from + count {
+        acc = z[i].mul_add(zero, acc);
+    }
+    acc.abs().lt(L::splat(1.0))
+}
+
 /// Starts the chunk whose lane `l` is trajectory `trajectories[l]` of the job (the task's
 /// `chunk_start + l`), `lanes` of them real: checks each `q0` as the reference does (a failing
-/// one stops there), writes the first sample (`q0` itself, if kept), and returns the bits of the
-/// lanes that run and the chunk's native state.
+/// one stops there), writes the first sample (`q0` itself, and the motor speeds at `t = 0`, if
+/// kept), and returns the bits of the lanes that run and the chunk's state (native, then
+/// `motor_rows` motor speeds).
 #[inline(always)]
-fn start<M: LaneModel, L: Shuffle>(
+fn start<M: LaneModel, L: Shuffle, const D: usize>(
     job: &Job<'_>,
     axes: &SequenceAxes,
     trajectories: &[usize; 8],
     lanes: usize,
     chunk_start: usize,
+    motor_rows: usize,
     out: &mut TaskOutput<'_>,
-) -> (u32, LaneState<L>) {
+) -> (u32, [L; D]) {
     let check = SampleCheck::<f64>::new(job.options.sequence, job.dt, job.tol);
+    let u0 = job.effects.map_or(&[][..], |e| e.u0);
     let mut alive = 0;
     for l in 0..lanes {
         let b = trajectories[l];
@@ -231,13 +436,21 @@ fn start<M: LaneModel, L: Shuffle>(
                 alive |= 1 << l;
                 if job.record.keeps(0, job.steps) {
                     out.write_q0(chunk_start + l, &job.q0[b]);
+                    if motor_rows > 0 {
+                        out.write_speeds0(chunk_start + l, &u0[b * motor_rows..(b + 1) * motor_rows]);
+                    }
                 }
             }
             Err(e) => out.stop(chunk_start + l, 0, e),
         }
     }
     let q: LaneState<L> = std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[l]][i]));
-    (alive, M::native_from_q(axes, &q))
+    let mut z = [L::splat(0.0); D];
+    z[..12].copy_from_slice(&M::native_from_q(axes, &q));
+    for r in 0..motor_rows {
+        z[12 + r] = L::from_fn(|l| u0[trajectories[l] * motor_rows + r]);
+    }
+    (alive, z)
 }
 
 /// The stage times `t_k + c_s h` of step `k`.
@@ -249,12 +462,19 @@ fn stage_times(tab: &Tableau, k: usize, h: f64, out: &mut [f64; MAX_STAGES]) {
     }
 }
 
-/// Where a task writes: its trajectories' samples and outcomes.
+/// Where a task writes: its trajectories' samples, motor speeds and outcomes.
 pub(super) struct TaskOutput<'a> {
     /// `(trajectories, samples, 12)`, `per` values per trajectory.
     pub samples: &'a mut [f64],
     /// Values per trajectory.
     pub per: usize,
+    /// `(trajectories, samples, rotors)` motor speeds, `per_speeds` values per trajectory (empty:
+    /// not kept).
+    pub speeds: &'a mut [f64],
+    /// Values of `speeds` per trajectory.
+    pub per_speeds: usize,
+    /// Motor speeds per sample (`rotors`; 0 without first-order motors).
+    pub rotors: usize,
     /// One per trajectory.
     pub outcomes: &'a mut [Result<()>],
     /// The index errors report for the task's first trajectory.
@@ -262,12 +482,53 @@ pub(super) struct TaskOutput<'a> {
 }
 
 impl<'a> TaskOutput<'a> {
-    fn new(samples: &'a mut [f64], outcomes: &'a mut [Result<()>], first_reported: usize) -> Self {
+    fn new(
+        samples: &'a mut [f64],
+        speeds: &'a mut [f64],
+        rotors: usize,
+        outcomes: &'a mut [Result<()>],
+        first_reported: usize,
+    ) -> Self {
         Self {
             per: samples.len() / outcomes.len(),
             samples,
+            per_speeds: speeds.len() / outcomes.len(),
+            speeds,
+            rotors,
             outcomes,
             first_reported,
+        }
+    }
+
+    /// The motor speeds at `t = 0` of the task's trajectory `local` (if kept).
+    fn write_speeds0(&mut self, local: usize, u0: &[f64]) {
+        if self.per_speeds > 0 {
+            let o = local * self.per_speeds;
+            self.speeds[o..o + u0.len()].copy_from_slice(u0);
+        }
+    }
+
+    /// Sample `slot` of the motor speeds (rows `12..12 + rotors` of `z`) of the lanes `alive`
+    /// of a chunk (if kept).
+    #[inline(always)]
+    fn write_speeds<L: Lane, const D: usize>(
+        &mut self,
+        z: &[L; D],
+        alive: u32,
+        chunk_start: usize,
+        slot: usize,
+    ) {
+        if self.per_speeds == 0 {
+            return;
+        }
+        let n = self.rotors;
+        for r in 0..n {
+            let lanes = z[12 + r].to_array();
+            for l in 0..L::W {
+                if alive & (1 << l) != 0 {
+                    self.speeds[(chunk_start + l) * self.per_speeds + slot * n + r] = lanes[l];
+                }
+            }
         }
     }
 
