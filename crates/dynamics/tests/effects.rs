@@ -4,8 +4,8 @@
 
 use fastrotor_dynamics::nalgebra::{Matrix3, Vector3};
 use fastrotor_dynamics::{
-    Drag, Error, Extras, HeldSpeeds, Kernel, Model, ModelKind, ModelOptions, Motor, NewtonEuler,
-    Scheme, SimConfig, Simulator, Sinusoid, State, Vehicle, Wind,
+    BatchExtras, Drag, Error, Extras, HeldSpeeds, Kernel, Model, ModelKind, ModelOptions, Motor,
+    NewtonEuler, Scheme, Shared, SimConfig, Simulator, Sinusoid, State, Vehicle, Wind,
 };
 
 fn sim(
@@ -439,12 +439,28 @@ fn bad_effect_inputs_name_the_field() {
         .rollout_with(&State::zeros(), &input, 3, &extras)
         .unwrap_err();
     assert_eq!(name_of(e), "rotor_speeds0");
-    if Kernel::Avx2.is_supported() {
-        let fast = motor.clone().with_kernel(Kernel::Avx2).unwrap();
-        let e = fast.rollout(&State::zeros(), &input, 3).unwrap_err();
-        assert_eq!(name_of(e), "kernel");
+    // The fast kernels carry the effects: an explicit one runs them, as the reference does to
+    // rounding (tests/simd_kernels.rs compares them in depth).
+    let reference = motor
+        .clone()
+        .with_kernel(Kernel::Reference)
+        .unwrap()
+        .rollout(&State::zeros(), &input, 3)
+        .unwrap();
+    for k in [Kernel::Avx2, Kernel::Avx512] {
+        if k.is_supported() {
+            let fast = motor.clone().with_kernel(k).unwrap();
+            let q = fast.rollout(&State::zeros(), &input, 3).unwrap();
+            for (a, b) in q.iter().zip(&reference) {
+                assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{k:?}: {a} vs {b}");
+            }
+            let e = fast
+                .rollout_with(&State::zeros(), &input, 3, &extras)
+                .unwrap_err();
+            assert_eq!(name_of(e), "rotor_speeds0");
+        }
     }
-    // With Auto, a vehicle with effects runs on the reference path, in a batch too.
+    // A vehicle with effects, alone or in a batch: the same bits.
     let single = motor.rollout(&State::zeros(), &input, 3).unwrap();
     let (batch, outcomes) = motor
         .rollout_batch(
@@ -501,4 +517,95 @@ fn the_closed_loop_flies_the_motor_state() {
     // A motor much faster than the control period is nearly ideal; a slow one lags.
     assert!((fast - ideal).abs() < 0.02 * ideal, "{fast} vs {ideal}");
     assert!(slow > 1.05 * ideal, "{slow} vs {ideal}");
+}
+
+/// `ne-quat` with every effect on (motor states, rotor, parasitic and linear drag, a wind, the
+/// rotor-acceleration torque): the same dynamics as N-E in other coordinates, so the two agree
+/// to integration error away from the singularity (q and the motor speeds), and it flies on
+/// through pitch = 90 deg, in a batch with per-trajectory vehicles and winds too.
+#[test]
+fn ne_quat_carries_every_effect() {
+    let cmd: Vec<f64> = (0..400 * 4)
+        .map(|i| 476.0 + 8.0 * ((i * 37 % 23) as f64 / 23.0 - 0.5))
+        .collect();
+    let extras = Extras {
+        rotor_speeds0: Some(&[470.0, 480.0, 476.0, 478.0]),
+        wind: Wind::Sinusoid {
+            offset: [2.0, -1.0, 0.5],
+            amplitude: [1.0, 0.5, 0.2],
+            omega: [0.7, 1.3, 2.1],
+            phase: [0.0, 0.5, 1.0],
+        },
+    };
+    let s_ne = sim(every_effect(), ModelKind::NewtonEuler, Scheme::Ode4, 1e-3, all_options());
+    let s_quat = sim(every_effect(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 1e-3, all_options());
+    let input_1k = HeldSpeeds::new(&cmd, 4).unwrap();
+    let (qn, un) = s_ne.rollout_with(&tumbling(), &input_1k, 400, &extras).unwrap();
+    let (qq, uq) = s_quat.rollout_with(&tumbling(), &input_1k, 400, &extras).unwrap();
+    let (un, uq) = (un.unwrap(), uq.unwrap());
+    let worst = qn
+        .iter()
+        .zip(&qq)
+        .map(|(a, b)| (a - b).abs() / (1.0 + a.abs()))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "ne vs ne-quat with effects: {worst:e}");
+    let worst_u = un
+        .iter()
+        .zip(&uq)
+        .map(|(a, b)| (a - b).abs() / a.abs())
+        .fold(0.0, f64::max);
+    assert!(worst_u < 1e-12, "motor speeds: {worst_u:e}");
+    // The effects matter: without them the trajectory differs.
+    let plain = sim(Vehicle::paper(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 1e-3, all_options())
+        .rollout(&tumbling(), &input_1k, 400)
+        .unwrap();
+    assert!((plain[plain.len() - 12] - qq[qq.len() - 12]).abs() > 1e-3);
+    // Through the singularity: pitching up at 3 rad/s from 1.2 rad, with drag and a motor.
+    let mut q0 = State::zeros();
+    q0[4] = 1.2;
+    q0[10] = 3.0;
+    let hover = [every_effect().hover_speed(); 4 * 100];
+    let hover = HeldSpeeds::new(&hover, 4).unwrap();
+    let s = sim(every_effect(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 0.01, all_options());
+    let (q, _) = s.rollout_with(&q0, &hover, 100, &extras).unwrap();
+    assert!(q.iter().all(|v| v.is_finite()));
+    assert!(q.chunks(12).any(|x| x[4] > std::f64::consts::FRAC_PI_2 + 0.2));
+    // In a batch with per-trajectory vehicles and winds: each trajectory as it alone.
+    let vehicles = [every_effect(), Vehicle { mass: 1.4, ..every_effect() }];
+    let winds = [Wind::Constant([1.0, 2.0, 0.0]), extras.wind];
+    let samples = 101;
+    let mut out = vec![0.0; 2 * samples * 12];
+    let mut speeds = vec![0.0; 2 * samples * 4];
+    let outcomes = s
+        .rollout_batch_with_into(
+            Some(&vehicles),
+            &[q0; 2],
+            &Shared(hover),
+            100,
+            &BatchExtras {
+                rotor_speeds0: None,
+                winds: &winds,
+            },
+            Some(2),
+            &mut out,
+            Some(&mut speeds),
+        )
+        .unwrap();
+    assert!(outcomes.iter().all(|r| r.is_ok()));
+    for b in 0..2 {
+        let alone = sim(vehicles[b].clone(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 0.01, all_options());
+        let (q, u) = alone
+            .rollout_with(
+                &q0,
+                &hover,
+                100,
+                &Extras {
+                    rotor_speeds0: None,
+                    wind: winds[b],
+                },
+            )
+            .unwrap();
+        assert_eq!(q[..], out[b * samples * 12..(b + 1) * samples * 12]);
+        assert_eq!(u.unwrap()[..], speeds[b * samples * 4..(b + 1) * samples * 4]);
+    }
 }
