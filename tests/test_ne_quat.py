@@ -62,3 +62,37 @@ def test_ne_quat_runs_on_the_reference_kernel_only():
 def test_ne_quat_is_not_a_closed_loop_plant_yet():
     with pytest.raises(ValueError, match="plant"):
         fr.ClosedLoop(PAPER, plant="ne-quat")
+
+
+def test_ne_quat_with_every_effect_agrees_with_ne():
+    """Motors, drag and a per-trajectory wind with per-trajectory vehicles: ne-quat runs them
+    (on the reference path, its only engine) and agrees with N-E away from the singularity;
+    through pitch = 90 deg it flies on with them."""
+    motor = fr.Motor(time_constant=0.03, speed_min=0.0, speed_max=900.0)
+    drag = fr.Drag(linear=(0.25, 0.2, 0.3), parasitic=(0.01, 0.012, 0.02), rotor=(2e-4, 1e-4))
+    base = PAPER.replace(motor=motor, drag=drag)
+    vb = fr.VehicleBatch.around(base, 3, mass=[1.1, 1.2, 1.3], motor_time_constant=[0.02, 0.03, 0.05])
+    rng = np.random.default_rng(11)
+    steps, dt = 300, 1e-3
+    q0 = rng.uniform(-0.2, 0.2, (3, 12))
+    u = rng.uniform(460.0, 490.0, (3, steps, 4))
+    wind = rng.uniform(-3.0, 3.0, (3, steps, 3))
+    runs = {
+        m: fr.Simulator(base, model=m, scheme="ode4", dt=dt, rotor_acceleration=True).rollout(
+            q0, u, vehicles=vb, wind=wind, return_rotor_speeds=True
+        )
+        for m in ("ne", "ne-quat")
+    }
+    (qn, un), (qq, uq) = runs["ne"], runs["ne-quat"]
+    np.testing.assert_allclose(qq, qn, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(uq, un, rtol=1e-12)
+    out = np.empty_like(qq)
+    again, _ = fr.Simulator(base, model="ne-quat", scheme="ode4", dt=dt, rotor_acceleration=True).rollout(
+        q0, u, vehicles=vb, wind=wind, return_rotor_speeds=True, out=out
+    )
+    assert again is out and np.array_equal(out, qq)
+    hover = np.full((80, 4), base.hover_speed)
+    q = fr.Simulator(base, model="ne-quat", scheme="ode4", dt=0.01).rollout(
+        _pitch_up(1.2, 3.0), hover, wind=(2.0, 0.0, 0.0)
+    )
+    assert np.isfinite(q).all() and q[-1, 4] > math.pi / 2 + 0.5

@@ -884,33 +884,10 @@ impl Simulator {
         self.batch(Some(vehicles), q0, inputs, steps, threads, out)
     }
 
-    /// Checks vehicle `vehicles[b]` of a per-trajectory batch against this simulator (errors
-    /// name `vehicles[b].field`): [`Vehicle::validate`], this simulator's number of rotors, and
-    /// a motor the step can integrate ([`Motor::validate_step`]). The one check of a fleet's
-    /// vehicle, which the stepper's `set_vehicles` can call too.
+    /// Checks vehicle `vehicles[b]` of a per-trajectory batch against this simulator
+    /// ([`check_fleet_vehicle`]).
     pub(crate) fn check_fleet_vehicle(&self, b: usize, v: &Vehicle) -> Result<()> {
-        let named = |e: Error| match e {
-            Error::InvalidParameter {
-                name,
-                expected,
-                got,
-            } => Error::InvalidParameter {
-                name: format!("vehicles[{b}].{name}"),
-                expected,
-                got,
-            },
-            other => other,
-        };
-        v.validate().map_err(named)?;
-        let n = self.mixer.n_rotors();
-        if v.n_rotors() != n {
-            return Err(Error::invalid(
-                format!("vehicles[{b}].rotors"),
-                format!("{n} rotors (as the simulator's vehicle)"),
-                v.n_rotors(),
-            ));
-        }
-        v.motor.validate_step(self.config.dt).map_err(named)
+        check_fleet_vehicle(b, v, self.mixer.n_rotors(), self.config.dt)
     }
 
     /// Validates one vehicle per trajectory ([`Simulator::check_fleet_vehicle`]) and returns
@@ -1225,6 +1202,35 @@ impl Simulator {
         }
         Ok((u0, speeds))
     }
+}
+
+/// Checks vehicle `vehicles[b]` of a per-trajectory batch (errors name `vehicles[b].field`):
+/// [`Vehicle::validate`], `n_rotors` rotors (the simulator's), and a motor the step `dt` can
+/// integrate ([`Motor::validate_step`]). The one check of a fleet's vehicle: the batch rollouts
+/// call it, and so can the stepper's `set_vehicles` (`stepper.rs`, which today repeats the first
+/// two checks).
+pub(crate) fn check_fleet_vehicle(b: usize, v: &Vehicle, n_rotors: usize, dt: f64) -> Result<()> {
+    let named = |e: Error| match e {
+        Error::InvalidParameter {
+            name,
+            expected,
+            got,
+        } => Error::InvalidParameter {
+            name: format!("vehicles[{b}].{name}"),
+            expected,
+            got,
+        },
+        other => other,
+    };
+    v.validate().map_err(named)?;
+    if v.n_rotors() != n_rotors {
+        return Err(Error::invalid(
+            format!("vehicles[{b}].rotors"),
+            format!("{n_rotors} rotors (as the simulator's vehicle)"),
+            v.n_rotors(),
+        ));
+    }
+    v.motor.validate_step(dt).map_err(named)
 }
 
 /// The error for a motor input given to a vehicle with the ideal motor.

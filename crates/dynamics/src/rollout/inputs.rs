@@ -12,7 +12,7 @@
 use super::lane_models::VehicleLanes;
 use super::sine_lanes::SineLanes;
 use crate::input::{InputBatch, RotorInput, SineRotor};
-use crate::lanes::Shuffle;
+use crate::lanes::{Lane, Shuffle};
 use crate::scheme::MAX_STAGES;
 use crate::vehicle::{mix, Drive};
 
@@ -224,7 +224,7 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
 
     /// The drive of each stage through `vehicle`'s mixer, from the speeds last evaluated.
     #[inline(always)]
-    pub(super) fn mix(&self, vehicle: &VehicleLanes<L>, drives: &mut [Drive<L>]) {
+    pub(super) fn mix(&self, vehicle: &VehicleLanes<L>, drives: &mut [RotorDrive<L>]) {
         let n = self.n_rotors;
         let (speeds, rates) = (&self.speeds, &self.rates);
         for i in 0..drives.len() {
@@ -234,14 +234,58 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             }
             let d = self.nodes.node[i] * n;
             // Inlined: a closure left out of line would lack the kernel's target features.
-            drives[i] = mix(
+            drives[i] = RotorDrive::of(&mix(
                 &vehicle.rotors,
                 #[inline(always)]
                 |r| speeds[d + r],
                 #[inline(always)]
                 |r| rates[d + r],
                 self.with_rate,
-            );
+            ));
+        }
+    }
+}
+
+/// What the mixer makes of the commanded speeds, as the kernels keep it per stage: the
+/// [`Drive`] of the paper's models without the fields of the effects (wind, rotor-drag sums),
+/// which a kernel without effects never reads. Keeping them here would store and copy 16 more
+/// vectors per stage for nothing (docs/design.md section 7: the ideal kernels carry none of the
+/// effects); [`RotorDrive::drive`] restores the full drive with those fields zero, which the
+/// compiler then drops where they are not read.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct RotorDrive<L> {
+    thrust: L,
+    torque: [L; 3],
+    spin: L,
+    spin_rate: L,
+}
+
+impl<L: Lane> RotorDrive<L> {
+    /// No thrust, moment or spin.
+    pub(super) fn zero() -> Self {
+        Self::of(&Drive::zero())
+    }
+
+    /// The rotor part of `d`.
+    #[inline(always)]
+    pub(super) fn of(d: &Drive<L>) -> Self {
+        Self {
+            thrust: d.thrust,
+            torque: d.torque,
+            spin: d.spin,
+            spin_rate: d.spin_rate,
+        }
+    }
+
+    /// The drive, its other fields zero.
+    #[inline(always)]
+    pub(super) fn drive(&self) -> Drive<L> {
+        Drive {
+            thrust: self.thrust,
+            torque: self.torque,
+            spin: self.spin,
+            spin_rate: self.spin_rate,
+            ..Drive::zero()
         }
     }
 }

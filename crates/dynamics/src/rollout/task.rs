@@ -22,7 +22,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::failure::SampleCheck;
-use super::inputs::{Nodes, SpeedSource, TaskSpeeds};
+use super::inputs::{Nodes, RotorDrive, SpeedSource, TaskSpeeds};
 use super::kinematics::SequenceAxes;
 use super::lane_effects::{EffectLanes, WindLanes};
 use super::lane_models::{LaneModel, LaneState, VehicleLanes};
@@ -204,7 +204,7 @@ pub(super) fn task<
     // With a shared input and a shared vehicle, every chunk has the same drive: mixed once.
     let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
     // (Evaluating a shared input a step ahead, off the chain of the step, measured no faster.)
-    let mut drives = [Drive::zero(); MAX_STAGES];
+    let mut drives = [RotorDrive::zero(); MAX_STAGES];
     let drives = &mut drives[..tab.stages];
     let mut times = [0.0; MAX_STAGES];
     let mut slot = 0;
@@ -324,7 +324,7 @@ pub(super) fn task<
                             &axes,
                             &xi,
                             &trig,
-                            &drives[i],
+                            &drives[i].drive(),
                             None,
                         ),
                     };
@@ -353,7 +353,7 @@ fn effect_drive<L: Shuffle, const D: usize>(
     fx: &EffectLanes<L>,
     vehicle: &VehicleLanes<L>,
     speeds: &TaskSpeeds<'_, L>,
-    commanded: &Drive<L>,
+    commanded: &RotorDrive<L>,
     z: &[L; D],
     z_dot: &mut [L; D],
     i: usize,
@@ -380,7 +380,7 @@ fn effect_drive<L: Shuffle, const D: usize>(
         );
         d
     } else {
-        let mut d = *commanded;
+        let mut d = commanded.drive();
         fx.rotor_sums(
             #[inline(always)]
             |r| speeds.command(i, r),
