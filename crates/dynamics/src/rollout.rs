@@ -58,6 +58,7 @@ mod inputs;
 mod kinematics;
 mod lane_effects;
 mod lane_models;
+mod lane_quat;
 mod memory;
 mod schedule;
 mod sine_lanes;
@@ -337,18 +338,6 @@ impl Simulator {
     /// assert_eq!(reference.kernel(), Kernel::Reference);
     /// ```
     pub fn with_kernel(mut self, kernel: Kernel) -> Result<Self> {
-        if !self.config.model.has_euler_singularity()
-            && !matches!(kernel, Kernel::Auto | Kernel::Reference)
-        {
-            return Err(Error::invalid(
-                "kernel",
-                format!(
-                    "'auto' or 'reference' for model {:?} (the fast kernels integrate the Euler-angle models)",
-                    self.config.model.name()
-                ),
-                kernel.name(),
-            ));
-        }
         if !kernel.is_supported() {
             return Err(Error::invalid(
                 "kernel",
@@ -371,12 +360,8 @@ impl Simulator {
         self
     }
 
-    /// The engine rollouts run on ([`Kernel::Auto`] resolved; always the reference path for
-    /// [`ModelKind::NewtonEulerQuat`], which has no fast kernel).
+    /// The engine rollouts run on ([`Kernel::Auto`] resolved).
     pub fn kernel(&self) -> Kernel {
-        if !self.config.model.has_euler_singularity() {
-            return Kernel::Reference;
-        }
         self.kernel.resolve()
     }
 

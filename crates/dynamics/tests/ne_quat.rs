@@ -254,7 +254,7 @@ fn conserves_energy_and_angular_momentum_like_ne() {
 }
 
 #[test]
-fn ne_quat_never_reports_a_singularity_and_has_no_fast_kernel() {
+fn ne_quat_never_reports_a_singularity_and_runs_on_every_kernel() {
     let s = sim(
         ModelKind::NewtonEulerQuat,
         Scheme::Ode3,
@@ -262,12 +262,11 @@ fn ne_quat_never_reports_a_singularity_and_has_no_fast_kernel() {
         EulerSequence::Zyx,
         Vehicle::paper(),
     );
-    assert_eq!(s.kernel(), fastrotor_dynamics::Kernel::Reference);
-    let err = s
-        .clone()
-        .with_kernel(fastrotor_dynamics::Kernel::Avx2)
-        .unwrap_err();
-    assert!(err.to_string().contains("ne-quat"), "{err}");
+    // The fast kernels integrate it too (tests/simd_kernels.rs compares them).
+    assert_eq!(s.kernel(), fastrotor_dynamics::Kernel::Auto.resolve());
+    for k in fastrotor_dynamics::Kernel::ALL {
+        assert_eq!(s.clone().with_kernel(k).is_ok(), k.is_supported());
+    }
     assert_eq!(
         "ne-quat".parse::<ModelKind>().unwrap(),
         ModelKind::NewtonEulerQuat

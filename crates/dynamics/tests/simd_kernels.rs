@@ -885,3 +885,127 @@ fn effects_rollouts_fail_and_refuse_as_the_reference() {
         .unwrap_err();
     assert!(err.to_string().contains("vehicles[2].motor.time_constant"), "{err}");
 }
+
+/// `ne-quat` on the fast kernels: against the reference path to rounding, without and with
+/// every effect (per-trajectory vehicles and winds, motor speeds), every scheme, three
+/// sequences, through pitch = 90 deg (its angles continued as the reference's), with
+/// `Record::Every`; bit-identical between kernels and thread counts, alone or in a batch.
+#[test]
+fn ne_quat_on_the_fast_kernels_agrees_with_the_reference() {
+    let kernels = fast_kernels();
+    if kernels.is_empty() {
+        eprintln!("no fast kernel on this CPU: nothing to compare");
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let (batch, steps, n) = (9, 60, 4);
+    let mut worst = 0.0f64;
+    for seq in [EulerSequence::Zyx, EulerSequence::Xzy, EulerSequence::Zxz] {
+        let vehicles: Vec<Vehicle> = (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+        // Some trajectories pitch through the singularity of their sequence.
+        let q0: Vec<State> = (0..batch)
+            .map(|b| {
+                let mut q = near_centre_state(&mut rng, seq) * 0.3;
+                if b % 3 == 0 {
+                    q[4] = if seq.is_proper() { 0.3 } else { 1.3 };
+                    q[10] = if seq.is_proper() { -3.0 } else { 3.0 };
+                }
+                q
+            })
+            .collect();
+        let held: Vec<f64> = (0..batch * steps * n)
+            .map(|i| vehicles[i / (steps * n)].hover_speed() * rng.random_range(0.97..1.03))
+            .collect();
+        let held = HeldBatch::new(&held, batch, steps, n).unwrap();
+        let rows: Vec<Vec<f64>> = (0..batch)
+            .map(|_| (0..steps * 3).map(|_| rng.random_range(-2.0..2.0)).collect())
+            .collect();
+        let winds = winds(&mut rng, batch, &rows);
+        for effects in [false, true] {
+            let fleet: Vec<Vehicle> = if effects {
+                vehicles.clone()
+            } else {
+                vehicles
+                    .iter()
+                    .map(|v| Vehicle {
+                        motor: Motor::default(),
+                        drag: Drag::default(),
+                        ..v.clone()
+                    })
+                    .collect()
+            };
+            let extras = BatchExtras {
+                rotor_speeds0: None,
+                winds: if effects { &winds } else { &[] },
+            };
+            for scheme in Scheme::ALL {
+                for record in [Record::All, Record::Every(4)] {
+                    let mut cfg = config(ModelKind::NewtonEulerQuat, scheme, seq, record);
+                    cfg.options.rotor_acceleration = true;
+                    let samples = cfg.record.samples(steps).unwrap();
+                    let run = |k: Kernel, threads: usize| {
+                        let sim = Simulator::new(fleet[0].clone(), cfg)
+                            .unwrap()
+                            .with_kernel(k)
+                            .unwrap();
+                        let mut q = vec![0.0; batch * samples * 12];
+                        let mut u = vec![0.0; if effects { batch * samples * n } else { 0 }];
+                        let o = sim
+                            .rollout_batch_with_into(
+                                Some(&fleet),
+                                &q0,
+                                &held,
+                                steps,
+                                &extras,
+                                Some(threads),
+                                &mut q,
+                                effects.then_some(&mut u[..]),
+                            )
+                            .unwrap();
+                        assert!(o.iter().all(|o| o.is_ok()), "{seq} {scheme} {k:?}: {o:?}");
+                        (q, u)
+                    };
+                    let (rq, ru) = run(Kernel::Reference, 1);
+                    let mut previous: Option<(Vec<f64>, Vec<f64>)> = None;
+                    for &k in &kernels {
+                        let fast = run(k, 1);
+                        assert!(fast == run(k, 2), "{seq} {scheme} {k:?}: 1 vs 2 threads");
+                        let what = format!("ne-quat {seq} {scheme} {record:?} {k:?} effects {effects}");
+                        for (f, r) in fast.0.chunks(12).zip(rq.chunks(12)) {
+                            worst = worst.max(assert_close(f, r, 1e-9, &what));
+                        }
+                        for (f, r) in fast.1.chunks(n).zip(ru.chunks(n)) {
+                            worst = worst.max(assert_close(f, r, 1e-11, &what));
+                        }
+                        if let Some(p) = &previous {
+                            assert!(*p == fast, "{what}: kernels differ");
+                        }
+                        previous = Some(fast);
+                    }
+                    // Trajectory 3 alone equals itself in the batch.
+                    let alone = Simulator::new(fleet[3].clone(), cfg)
+                        .unwrap()
+                        .with_kernel(kernels[0])
+                        .unwrap();
+                    let (q, _) = alone
+                        .rollout_with(
+                            &q0[3],
+                            &held.get(3),
+                            steps,
+                            &Extras {
+                                rotor_speeds0: None,
+                                wind: if effects { winds[3] } else { Wind::Calm },
+                            },
+                        )
+                        .unwrap();
+                    let per = samples * 12;
+                    assert!(
+                        q[..] == previous.unwrap().0[3 * per..4 * per],
+                        "ne-quat {seq} {scheme}: alone vs batch"
+                    );
+                }
+            }
+        }
+    }
+    eprintln!("worst relative ne-quat difference {worst:e}");
+}

@@ -4,6 +4,8 @@
 //! compiled with its `#[target_feature]`s (`task.rs`), called only after the CPU was checked.
 
 use super::inputs::{BatchSpeeds, SpeedSource};
+#[cfg(target_arch = "x86_64")]
+use super::lane_quat;
 use super::lane_models::{
     EulerLagrangeLanes, LaneModel, NewtonEulerLanes, RevisedEulerLagrangeLanes,
 };
@@ -86,9 +88,101 @@ pub(super) fn rollout<B: InputBatch>(
         ModelKind::RevisedEulerLagrange => by_isa::<RevisedEulerLagrangeLanes>(
             kernel, job, &source, n_rotors, samples, speeds, outcomes,
         ),
-        // `Simulator::kernel` resolves to the reference path for it.
-        ModelKind::NewtonEulerQuat => unreachable!("no fast kernel integrates 'ne-quat'"),
+        ModelKind::NewtonEulerQuat => {
+            by_isa_quat(kernel, job, &source, n_rotors, samples, speeds, outcomes)
+        }
     }
+}
+
+/// As [`by_isa`] for `"ne-quat"` (`lane_quat.rs`): a native state of 13, with the motor speeds
+/// 17 (up to 4 motors) or `13 + 16`.
+fn by_isa_quat(
+    kernel: Kernel,
+    job: &Job<'_>,
+    source: &dyn SpeedSource,
+    n_rotors: usize,
+    samples: &mut [f64],
+    speeds: &mut [f64],
+    outcomes: &mut [Result<()>],
+) {
+    assert!(
+        supported(kernel) && width(kernel) > 1,
+        "{kernel:?} unsupported"
+    );
+    let motors = job.effects.map_or(0, |e| if e.motor() { n_rotors } else { 0 });
+    match job.effects {
+        None => isa_quat::<13, false>(kernel, job, source, samples, speeds, outcomes),
+        Some(_) if motors <= 4 => {
+            isa_quat::<17, true>(kernel, job, source, samples, speeds, outcomes)
+        }
+        Some(_) => isa_quat::<{ 13 + MAX_MOTOR_ROTORS }, true>(
+            kernel, job, source, samples, speeds, outcomes,
+        ),
+    }
+}
+
+fn isa_quat<const D: usize, const FX: bool>(
+    kernel: Kernel,
+    job: &Job<'_>,
+    source: &dyn SpeedSource,
+    samples: &mut [f64],
+    speeds: &mut [f64],
+    outcomes: &mut [Result<()>],
+) {
+    // As `isa`: 8-wide only for batches of more than 4.
+    #[cfg(target_arch = "x86_64")]
+    match kernel {
+        Kernel::Avx512 if outcomes.len() > 4 || !F64x4::supported() => run_tasks::<F64x8>(
+            job,
+            source,
+            samples,
+            speeds,
+            outcomes,
+            |job, source, first, o, s, r| {
+                // SAFETY: `supported` checked the CPU's features.
+                unsafe { quat_avx512::<D, FX>(job, source, first, o, s, r) }
+            },
+        ),
+        _ => run_tasks::<F64x4>(
+            job,
+            source,
+            samples,
+            speeds,
+            outcomes,
+            |job, source, first, o, s, r| {
+                // SAFETY: as above (AVX-512 implies AVX2 and FMA here).
+                unsafe { quat_avx2::<D, FX>(job, source, first, o, s, r) }
+            },
+        ),
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (kernel, job, source, samples, speeds, outcomes);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx,fma,bmi1,bmi2,popcnt")]
+fn quat_avx512<const D: usize, const FX: bool>(
+    job: &Job<'_>,
+    source: &dyn SpeedSource,
+    first: usize,
+    samples: &mut [f64],
+    speeds: &mut [f64],
+    outcomes: &mut [Result<()>],
+) {
+    lane_quat::task::<F64x8, D, FX>(job, source, first, samples, speeds, outcomes)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
+fn quat_avx2<const D: usize, const FX: bool>(
+    job: &Job<'_>,
+    source: &dyn SpeedSource,
+    first: usize,
+    samples: &mut [f64],
+    speeds: &mut [f64],
+    outcomes: &mut [Result<()>],
+) {
+    lane_quat::task::<F64x4, D, FX>(job, source, first, samples, speeds, outcomes)
 }
 
 /// The kernels with the effects of docs/design.md section 7 hold `[x, u]` in a state of

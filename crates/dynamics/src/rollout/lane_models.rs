@@ -166,31 +166,58 @@ impl LaneModel for NewtonEulerLanes {
         let k = Kinematics::new(axes, trig);
         let p_dot = k.r_mul(v);
         let eta_dot = k.w_inv_mul(&omega);
-        let r_t_e3 = k.r_t_e3();
-        let mut v_dot = axpy(&r_t_e3, -vehicle.gravity, &cross(&v, &omega));
-        v_dot[2] = drive.thrust.mul_add(vehicle.inv_mass, v_dot[2]);
-        let mut m = body_torque_lanes(vehicle.rotor_inertia, options, &omega, drive);
-        if let (true, Some(fx)) = (FX, effects) {
-            if fx.any_drag {
-                let f = fx.drag(
-                    drive,
-                    #[inline(always)]
-                    |w| k.r_t_mul(w),
-                    &p_dot,
-                    &v,
-                    &omega,
-                );
-                let world = k.r_t_mul(f.world_force);
-                for j in 0..3 {
-                    v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);
-                }
-                m = add(&m, &f.moment);
-            }
-        }
-        let gyro = cross(&omega, &mat_vec(&vehicle.inertia, &omega));
-        let omega_dot = mat_vec(&vehicle.inertia_inv, &sub(&m, &gyro));
+        let (v_dot, omega_dot) = body_accelerations::<L, FX>(
+            vehicle,
+            options,
+            #[inline(always)]
+            |w| k.r_t_mul(w),
+            k.r_t_e3(),
+            &p_dot,
+            &v,
+            &omega,
+            drive,
+            effects,
+        );
         join(p_dot, eta_dot, v_dot, omega_dot)
     }
+}
+
+/// N-E's body-frame accelerations (`models/newton_euler.rs`, `NewtonEuler::body_accelerations`),
+/// whatever holds the attitude (Euler angles here, a quaternion in `lane_quat.rs`): `r_t_mul`
+/// is `R^T`, `r_t_e3 = R^T e3`, `p_dot = R v` the world velocity.
+///
+/// `v_dot = (T/m) e3 - omega x v - g R^T e3` (eq. 3), `omega_dot = J^-1 (M + M_g - omega x J
+/// omega)` (eq. 2); with drag (section 7) `v_dot += (F_b + R^T F_w) / m` and the drag moment
+/// joins `M`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn body_accelerations<L: Lane, const FX: bool>(
+    vehicle: &VehicleLanes<L>,
+    options: &ModelOptions,
+    r_t_mul: impl Fn(Vec3<L>) -> Vec3<L>,
+    r_t_e3: Vec3<L>,
+    p_dot: &Vec3<L>,
+    v: &Vec3<L>,
+    omega: &Vec3<L>,
+    drive: &Drive<L>,
+    effects: Option<&EffectLanes<L>>,
+) -> (Vec3<L>, Vec3<L>) {
+    let mut v_dot = axpy(&r_t_e3, -vehicle.gravity, &cross(v, omega));
+    v_dot[2] = drive.thrust.mul_add(vehicle.inv_mass, v_dot[2]);
+    let mut m = body_torque_lanes(vehicle.rotor_inertia, options, omega, drive);
+    if let (true, Some(fx)) = (FX, effects) {
+        if fx.any_drag {
+            let f = fx.drag(drive, &r_t_mul, p_dot, v, omega);
+            let world = r_t_mul(f.world_force);
+            for j in 0..3 {
+                v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);
+            }
+            m = add(&m, &f.moment);
+        }
+    }
+    let gyro = cross(omega, &mat_vec(&vehicle.inertia, omega));
+    let omega_dot = mat_vec(&vehicle.inertia_inv, &sub(&m, &gyro));
+    (v_dot, omega_dot)
 }
 
 /// The right-hand side both Euler-Lagrange models share (`models/lagrange.rs`): generalized

@@ -261,7 +261,7 @@ pub(super) fn task<
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
                 out.write_lanes(&M::q_from_native(&axes, &native, &trig), alive[c], c * w, slot);
-                out.write_speeds(&xc, alive[c], c * w, slot);
+                out.write_speeds(&xc, 12, alive[c], c * w, slot);
             }
             if last {
                 continue;
@@ -304,7 +304,7 @@ pub(super) fn task<
                                 zi,
                                 &mut zd,
                                 i,
-                                motor_rows,
+                                (12, motor_rows),
                                 with_rate,
                                 wind[i],
                             );
@@ -343,13 +343,13 @@ pub(super) fn task<
 }
 
 /// The drive of stage `i` with the effects of docs/design.md section 7: with first-order motors
-/// (`motor_rows` of them, the state `z` holding their speeds in rows `12..`) the mixer of the
+/// (`motor_rows` of them, the state `z` holding their speeds in rows `from..`) the mixer of the
 /// motor speeds and their rates `u_dot_i = (clamp(u_cmd_i) - u_i) / tau_m` (written into rows
-/// `12..` of `z_dot`), else `commanded` (the mixer of the commands); then the rotor-drag sums
+/// `from..` of `z_dot`), else `commanded` (the mixer of the commands); then the rotor-drag sums
 /// and the wind.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn effect_drive<L: Shuffle, const D: usize>(
+pub(super) fn effect_drive<L: Shuffle, const D: usize>(
     fx: &EffectLanes<L>,
     vehicle: &VehicleLanes<L>,
     speeds: &TaskSpeeds<'_, L>,
@@ -357,25 +357,25 @@ fn effect_drive<L: Shuffle, const D: usize>(
     z: &[L; D],
     z_dot: &mut [L; D],
     i: usize,
-    motor_rows: usize,
+    (from, motor_rows): (usize, usize),
     with_rate: bool,
     wind: [L; 3],
 ) -> Drive<L> {
     let mut drive = if motor_rows > 0 {
         for r in 0..motor_rows {
-            z_dot[12 + r] = fx.motor_rate(speeds.command(i, r), z[12 + r]);
+            z_dot[from + r] = fx.motor_rate(speeds.command(i, r), z[from + r]);
         }
         let mut d = mix(
             &vehicle.rotors,
             #[inline(always)]
-            |r| z[12 + r],
+            |r| z[from + r],
             #[inline(always)]
-            |r| z_dot[12 + r],
+            |r| z_dot[from + r],
             with_rate,
         );
         fx.rotor_sums(
             #[inline(always)]
-            |r| z[12 + r],
+            |r| z[from + r],
             &mut d,
         );
         d
@@ -402,7 +402,7 @@ fn head<L: Lane, const D: usize>(z: &[L; D]) -> LaneState<L> {
 
 /// Bit `l` set where rows `from..from + count` of lane `l` are all finite.
 #[inline(always)]
-fn finite_rows<L: Lane, const D: usize>(z: &[L; D], from: usize, count: usize) -> u32 {
+pub(super) fn finite_rows<L: Lane, const D: usize>(z: &[L; D], from: usize, count: usize) -> u32 {
     let zero = L::splat(0.0);
     let mut acc = zero;
     for i in from..from + count {
@@ -455,7 +455,7 @@ fn start<M: LaneModel, L: Shuffle, const D: usize>(
 
 /// The stage times `t_k + c_s h` of step `k`.
 #[inline(always)]
-fn stage_times(tab: &Tableau, k: usize, h: f64, out: &mut [f64; MAX_STAGES]) {
+pub(super) fn stage_times(tab: &Tableau, k: usize, h: f64, out: &mut [f64; MAX_STAGES]) {
     let t = k as f64 * h;
     for s in 0..tab.stages {
         out[s] = t + tab.c[s] * h;
@@ -482,7 +482,7 @@ pub(super) struct TaskOutput<'a> {
 }
 
 impl<'a> TaskOutput<'a> {
-    fn new(
+    pub(super) fn new(
         samples: &'a mut [f64],
         speeds: &'a mut [f64],
         rotors: usize,
@@ -501,19 +501,20 @@ impl<'a> TaskOutput<'a> {
     }
 
     /// The motor speeds at `t = 0` of the task's trajectory `local` (if kept).
-    fn write_speeds0(&mut self, local: usize, u0: &[f64]) {
+    pub(super) fn write_speeds0(&mut self, local: usize, u0: &[f64]) {
         if self.per_speeds > 0 {
             let o = local * self.per_speeds;
             self.speeds[o..o + u0.len()].copy_from_slice(u0);
         }
     }
 
-    /// Sample `slot` of the motor speeds (rows `12..12 + rotors` of `z`) of the lanes `alive`
-    /// of a chunk (if kept).
+    /// Sample `slot` of the motor speeds (rows `from..from + rotors` of `z`) of the lanes
+    /// `alive` of a chunk (if kept).
     #[inline(always)]
-    fn write_speeds<L: Lane, const D: usize>(
+    pub(super) fn write_speeds<L: Lane, const D: usize>(
         &mut self,
         z: &[L; D],
+        from: usize,
         alive: u32,
         chunk_start: usize,
         slot: usize,
@@ -523,7 +524,7 @@ impl<'a> TaskOutput<'a> {
         }
         let n = self.rotors;
         for r in 0..n {
-            let lanes = z[12 + r].to_array();
+            let lanes = z[from + r].to_array();
             for l in 0..L::W {
                 if alive & (1 << l) != 0 {
                     self.speeds[(chunk_start + l) * self.per_speeds + slot * n + r] = lanes[l];
@@ -534,7 +535,7 @@ impl<'a> TaskOutput<'a> {
 
     /// The first sample of the task's trajectory `local`: `q0` itself (not its round trip
     /// through native coordinates).
-    fn write_q0(&mut self, local: usize, q0: &State) {
+    pub(super) fn write_q0(&mut self, local: usize, q0: &State) {
         let o = local * self.per;
         self.samples[o..o + 12].copy_from_slice(q0.as_slice());
     }
