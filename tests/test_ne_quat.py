@@ -52,11 +52,37 @@ def test_ne_quat_agrees_with_ne_away_from_the_singularity():
     assert 2.5 < math.log2(diffs[0] / diffs[1]) < 3.5, diffs
 
 
-def test_ne_quat_runs_on_the_reference_kernel_only():
-    sim = fr.Simulator(PAPER, model="ne-quat")
-    assert sim.kernel == "reference"
-    with pytest.raises(ValueError, match="kernel.*ne-quat"):
-        fr.Simulator(PAPER, model="ne-quat", kernel="avx2")
+def _supported(kernel: str) -> bool:
+    try:
+        fr.Simulator(PAPER, kernel=kernel)
+    except ValueError:
+        return False
+    return True
+
+
+FAST = [k for k in ("avx2", "avx512") if _supported(k)]
+
+
+@pytest.mark.skipif(not FAST, reason="no fast kernel on this CPU")
+def test_ne_quat_runs_on_the_fast_kernels():
+    """The fast kernels integrate ne-quat too: to rounding as the reference path, through the
+    singularity, with and without effects; bit-identical between kernels."""
+    assert fr.Simulator(PAPER, model="ne-quat").kernel == FAST[-1]
+    q0 = np.stack([_pitch_up(1.3, 2.0), _pitch_up(0.2, -0.5), _pitch_up(-1.0, -3.0)])
+    u = fr.Sinusoid(offset=[470.0, 480.0, 476.0, 474.0], amplitude=3.0, omega=2.0)
+    base = PAPER.replace(motor=fr.Motor(time_constant=0.03), drag=fr.Drag(linear=(0.2, 0.2, 0.3), rotor=(2e-4, 1e-4)))
+    for veh, kwargs in ((PAPER, {}), (base, {"wind": (2.0, -1.0, 0.0), "return_rotor_speeds": True})):
+        ref = fr.Simulator(veh, model="ne-quat", scheme="ode4", kernel="reference").rollout(q0, u, 80, **kwargs)
+        previous = None
+        for kernel in FAST:
+            got = fr.Simulator(veh, model="ne-quat", scheme="ode4", kernel=kernel).rollout(q0, u, 80, **kwargs)
+            for g, r in zip(got if kwargs else (got,), ref if kwargs else (ref,)):
+                np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-9)
+            first = got[0] if kwargs else got
+            assert np.isfinite(first).all() and first[0, -1, 4] > math.pi / 2
+            if previous is not None:
+                assert np.array_equal(previous, first)
+            previous = first
 
 
 def test_ne_quat_is_not_a_closed_loop_plant_yet():

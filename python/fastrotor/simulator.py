@@ -355,8 +355,8 @@ class Simulator:
         Euler-Lagrange, default), ``"ne-quat"`` (Newton-Euler with a unit-quaternion attitude,
         renormalized after each step: it integrates through the Euler singularity and never
         raises :class:`fastrotor.SingularityError`; its output angles are the sequence's Euler
-        angles continued along the trajectory, see docs/design.md section 7; reference kernel
-        only); aliases ``"newton-euler"``, ``"euler-lagrange"``, ``"revised-euler-lagrange"``,
+        angles continued along the trajectory, see docs/design.md section 7; every kernel);
+        aliases ``"newton-euler"``, ``"euler-lagrange"``, ``"revised-euler-lagrange"``,
         ``"newton-euler-quaternion"``.
     scheme : ``"ode1"`` .. ``"ode5"`` (default ``"ode3"``, Bogacki-Shampine); aliases
         ``"euler"``, ``"heun"``, ``"bs3"``, ``"rk4"``, ``"dp5"``.

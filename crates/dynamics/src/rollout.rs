@@ -79,8 +79,8 @@ use crate::models::{
     EulerLagrange, Model, ModelKind, ModelOptions, NewtonEuler, NewtonEulerQuat,
     RevisedEulerLagrange, State,
 };
-use crate::vehicle::Drive;
 use crate::scheme::{Scheme, Tableau};
+use crate::vehicle::Drive;
 use crate::vehicle::{Mixer, RigidBody, Vehicle, MAX_MOTOR_ROTORS};
 pub(crate) use failure::SampleCheck;
 
@@ -701,7 +701,16 @@ impl Simulator {
             };
             let q0 = std::slice::from_ref(q0);
             let [outcome] = self
-                .engine(None, q0, &Shared(input), steps, &extras, trajectory, out, speeds)?
+                .engine(
+                    None,
+                    q0,
+                    &Shared(input),
+                    steps,
+                    &extras,
+                    trajectory,
+                    out,
+                    speeds,
+                )?
                 .try_into()
                 .expect("one trajectory, one outcome");
             return outcome;
@@ -790,9 +799,8 @@ impl Simulator {
             u0: &u0[..n],
         };
         let tableau = cfg.scheme.tableau();
-        dispatch!(self, |model| model.run_effects(
-            &run, tableau, input, &motion, q0, out, speeds
-        ))
+        dispatch!(self, |model| model
+            .run_effects(&run, tableau, input, &motion, q0, out, speeds))
     }
 
     /// Integrates `q0.len()` trajectories in parallel, trajectory `b` from `q0[b]` under
@@ -1055,7 +1063,7 @@ impl Simulator {
             Some(s) if per_speeds > 0 => s.chunks_mut(per_speeds).map(Some).collect(),
             _ => (0..batch).map(|_| None).collect(),
         };
-        let one = |(b, ((chunk, x0), s)): (usize, ((&mut [f64], &State), &mut Option<&mut [f64]>))| {
+        let one = |(b, ((chunk, x0), s)): Slot<'_, '_>| {
             let sim = sims.get(b).unwrap_or(self);
             if !effects {
                 return sim.reference_into(x0, &inputs.get(b), steps, first + b, chunk);
@@ -1217,6 +1225,13 @@ pub(crate) fn check_fleet_vehicle(b: usize, v: &Vehicle, n_rotors: usize, dt: f6
     }
     v.motor.validate_step(dt).map_err(named)
 }
+
+/// One trajectory of a batch on the reference path: its index, its samples, its `q0` and its
+/// motor speeds.
+type Slot<'o, 's> = (
+    usize,
+    ((&'o mut [f64], &'o State), &'o mut Option<&'s mut [f64]>),
+);
 
 /// The error for a motor input given to a vehicle with the ideal motor.
 fn no_motor(name: &str) -> Error {

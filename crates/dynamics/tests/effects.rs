@@ -452,7 +452,10 @@ fn bad_effect_inputs_name_the_field() {
             let fast = motor.clone().with_kernel(k).unwrap();
             let q = fast.rollout(&State::zeros(), &input, 3).unwrap();
             for (a, b) in q.iter().zip(&reference) {
-                assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{k:?}: {a} vs {b}");
+                assert!(
+                    (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                    "{k:?}: {a} vs {b}"
+                );
             }
             let e = fast
                 .rollout_with(&State::zeros(), &input, 3, &extras)
@@ -537,11 +540,27 @@ fn ne_quat_carries_every_effect() {
             phase: [0.0, 0.5, 1.0],
         },
     };
-    let s_ne = sim(every_effect(), ModelKind::NewtonEuler, Scheme::Ode4, 1e-3, all_options());
-    let s_quat = sim(every_effect(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 1e-3, all_options());
+    let s_ne = sim(
+        every_effect(),
+        ModelKind::NewtonEuler,
+        Scheme::Ode4,
+        1e-3,
+        all_options(),
+    );
+    let s_quat = sim(
+        every_effect(),
+        ModelKind::NewtonEulerQuat,
+        Scheme::Ode4,
+        1e-3,
+        all_options(),
+    );
     let input_1k = HeldSpeeds::new(&cmd, 4).unwrap();
-    let (qn, un) = s_ne.rollout_with(&tumbling(), &input_1k, 400, &extras).unwrap();
-    let (qq, uq) = s_quat.rollout_with(&tumbling(), &input_1k, 400, &extras).unwrap();
+    let (qn, un) = s_ne
+        .rollout_with(&tumbling(), &input_1k, 400, &extras)
+        .unwrap();
+    let (qq, uq) = s_quat
+        .rollout_with(&tumbling(), &input_1k, 400, &extras)
+        .unwrap();
     let (un, uq) = (un.unwrap(), uq.unwrap());
     let worst = qn
         .iter()
@@ -556,9 +575,15 @@ fn ne_quat_carries_every_effect() {
         .fold(0.0, f64::max);
     assert!(worst_u < 1e-12, "motor speeds: {worst_u:e}");
     // The effects matter: without them the trajectory differs.
-    let plain = sim(Vehicle::paper(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 1e-3, all_options())
-        .rollout(&tumbling(), &input_1k, 400)
-        .unwrap();
+    let plain = sim(
+        Vehicle::paper(),
+        ModelKind::NewtonEulerQuat,
+        Scheme::Ode4,
+        1e-3,
+        all_options(),
+    )
+    .rollout(&tumbling(), &input_1k, 400)
+    .unwrap();
     assert!((plain[plain.len() - 12] - qq[qq.len() - 12]).abs() > 1e-3);
     // Through the singularity: pitching up at 3 rad/s from 1.2 rad, with drag and a motor.
     let mut q0 = State::zeros();
@@ -566,12 +591,26 @@ fn ne_quat_carries_every_effect() {
     q0[10] = 3.0;
     let hover = [every_effect().hover_speed(); 4 * 100];
     let hover = HeldSpeeds::new(&hover, 4).unwrap();
-    let s = sim(every_effect(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 0.01, all_options());
+    let s = sim(
+        every_effect(),
+        ModelKind::NewtonEulerQuat,
+        Scheme::Ode4,
+        0.01,
+        all_options(),
+    );
     let (q, _) = s.rollout_with(&q0, &hover, 100, &extras).unwrap();
     assert!(q.iter().all(|v| v.is_finite()));
-    assert!(q.chunks(12).any(|x| x[4] > std::f64::consts::FRAC_PI_2 + 0.2));
+    assert!(q
+        .chunks(12)
+        .any(|x| x[4] > std::f64::consts::FRAC_PI_2 + 0.2));
     // In a batch with per-trajectory vehicles and winds: each trajectory as it alone.
-    let vehicles = [every_effect(), Vehicle { mass: 1.4, ..every_effect() }];
+    let vehicles = [
+        every_effect(),
+        Vehicle {
+            mass: 1.4,
+            ..every_effect()
+        },
+    ];
     let winds = [Wind::Constant([1.0, 2.0, 0.0]), extras.wind];
     let samples = 101;
     let mut out = vec![0.0; 2 * samples * 12];
@@ -593,7 +632,13 @@ fn ne_quat_carries_every_effect() {
         .unwrap();
     assert!(outcomes.iter().all(|r| r.is_ok()));
     for b in 0..2 {
-        let alone = sim(vehicles[b].clone(), ModelKind::NewtonEulerQuat, Scheme::Ode4, 0.01, all_options());
+        let alone = sim(
+            vehicles[b].clone(),
+            ModelKind::NewtonEulerQuat,
+            Scheme::Ode4,
+            0.01,
+            all_options(),
+        );
         let (q, u) = alone
             .rollout_with(
                 &q0,
@@ -606,6 +651,9 @@ fn ne_quat_carries_every_effect() {
             )
             .unwrap();
         assert_eq!(q[..], out[b * samples * 12..(b + 1) * samples * 12]);
-        assert_eq!(u.unwrap()[..], speeds[b * samples * 4..(b + 1) * samples * 4]);
+        assert_eq!(
+            u.unwrap()[..],
+            speeds[b * samples * 4..(b + 1) * samples * 4]
+        );
     }
 }

@@ -23,8 +23,8 @@ use common::{assert_close, near_centre_state, random_vehicle_with};
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
     layout, BatchExtras, Drag, EulerSequence, Extras, HeldBatch, InputBatch, ModelKind,
-    ModelOptions, Motor, Record, RotorInput, Scheme, Shared, SimConfig, Simulator, Sinusoid,
-    State, Vehicle, Wind,
+    ModelOptions, Motor, Record, RotorInput, Scheme, Shared, SimConfig, Simulator, Sinusoid, State,
+    Vehicle, Wind,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -626,7 +626,11 @@ fn effects_rollouts_agree_with_the_reference() {
             .collect();
         let held = HeldBatch::new(&held, batch, steps, n).unwrap();
         let rows: Vec<Vec<f64>> = (0..batch)
-            .map(|_| (0..steps * 3).map(|_| rng.random_range(-2.0..2.0)).collect())
+            .map(|_| {
+                (0..steps * 3)
+                    .map(|_| rng.random_range(-2.0..2.0))
+                    .collect()
+            })
             .collect();
         let winds = winds(&mut rng, batch, &rows);
         let u0: Vec<f64> = (0..batch * n)
@@ -671,7 +675,10 @@ fn effects_rollouts_agree_with_the_reference() {
                                 Some(&mut u),
                             )
                             .unwrap();
-                        assert!(o.iter().all(|o| o.is_ok()), "{model} {scheme} {seq} {k:?}: {o:?}");
+                        assert!(
+                            o.iter().all(|o| o.is_ok()),
+                            "{model} {scheme} {seq} {k:?}: {o:?}"
+                        );
                         (q, u)
                     };
                     let (rq, ru) = run(Kernel::Reference);
@@ -709,7 +716,11 @@ fn effects_kernels_are_deterministic() {
         })
         .collect();
     let rows: Vec<Vec<f64>> = (0..batch)
-        .map(|_| (0..steps * 3).map(|_| rng.random_range(-2.0..2.0)).collect())
+        .map(|_| {
+            (0..steps * 3)
+                .map(|_| rng.random_range(-2.0..2.0))
+                .collect()
+        })
         .collect();
     let winds = winds(&mut rng, batch, &rows);
     let held: Vec<f64> = (0..batch * steps * n)
@@ -780,7 +791,10 @@ fn effects_kernels_are_deterministic() {
                         },
                     )
                     .unwrap();
-                assert!(q[..] == one.0[b * per..(b + 1) * per], "{model} {k:?}: alone vs batch");
+                assert!(
+                    q[..] == one.0[b * per..(b + 1) * per],
+                    "{model} {k:?}: alone vs batch"
+                );
                 let un = (steps + 1) * n;
                 assert!(u.unwrap()[..] == one.1[b * un..(b + 1) * un]);
             }
@@ -834,7 +848,10 @@ fn effects_rollouts_fail_and_refuse_as_the_reference() {
             (q, u, o)
         };
         let (rq, ru, ro) = run(Kernel::Reference);
-        assert!(ro.iter().any(|o| o.is_err()), "{model}: some trajectory must fail");
+        assert!(
+            ro.iter().any(|o| o.is_err()),
+            "{model}: some trajectory must fail"
+        );
         for k in fast_kernels() {
             let (fq, fu, fo) = run(k);
             for b in 0..batch {
@@ -844,9 +861,15 @@ fn effects_rollouts_fail_and_refuse_as_the_reference() {
                     "{model} {k:?} trajectory {b}"
                 );
                 for s in 0..samples {
-                    let (f, r) = (&fq[(b * samples + s) * 12..][..12], &rq[(b * samples + s) * 12..][..12]);
+                    let (f, r) = (
+                        &fq[(b * samples + s) * 12..][..12],
+                        &rq[(b * samples + s) * 12..][..12],
+                    );
                     assert_eq!(f[0].is_nan(), r[0].is_nan(), "{model} {k:?} {b} sample {s}");
-                    let (fu, ru) = (&fu[(b * samples + s) * n..][..n], &ru[(b * samples + s) * n..][..n]);
+                    let (fu, ru) = (
+                        &fu[(b * samples + s) * n..][..n],
+                        &ru[(b * samples + s) * n..][..n],
+                    );
                     assert_eq!(fu[0].is_nan(), ru[0].is_nan());
                 }
             }
@@ -868,7 +891,10 @@ fn effects_rollouts_fail_and_refuse_as_the_reference() {
             None,
         )
         .unwrap_err();
-    assert!(err.to_string().contains("vehicles[4].motor.time_constant"), "{err}");
+    assert!(
+        err.to_string().contains("vehicles[4].motor.time_constant"),
+        "{err}"
+    );
     let mut slow = vehicles.clone();
     slow[2].motor.time_constant = 0.001;
     let err = sim
@@ -883,7 +909,10 @@ fn effects_rollouts_fail_and_refuse_as_the_reference() {
             None,
         )
         .unwrap_err();
-    assert!(err.to_string().contains("vehicles[2].motor.time_constant"), "{err}");
+    assert!(
+        err.to_string().contains("vehicles[2].motor.time_constant"),
+        "{err}"
+    );
 }
 
 /// `ne-quat` on the fast kernels: against the reference path to rounding, without and with
@@ -918,7 +947,11 @@ fn ne_quat_on_the_fast_kernels_agrees_with_the_reference() {
             .collect();
         let held = HeldBatch::new(&held, batch, steps, n).unwrap();
         let rows: Vec<Vec<f64>> = (0..batch)
-            .map(|_| (0..steps * 3).map(|_| rng.random_range(-2.0..2.0)).collect())
+            .map(|_| {
+                (0..steps * 3)
+                    .map(|_| rng.random_range(-2.0..2.0))
+                    .collect()
+            })
             .collect();
         let winds = winds(&mut rng, batch, &rows);
         for effects in [false, true] {
@@ -970,7 +1003,8 @@ fn ne_quat_on_the_fast_kernels_agrees_with_the_reference() {
                     for &k in &kernels {
                         let fast = run(k, 1);
                         assert!(fast == run(k, 2), "{seq} {scheme} {k:?}: 1 vs 2 threads");
-                        let what = format!("ne-quat {seq} {scheme} {record:?} {k:?} effects {effects}");
+                        let what =
+                            format!("ne-quat {seq} {scheme} {record:?} {k:?} effects {effects}");
                         for (f, r) in fast.0.chunks(12).zip(rq.chunks(12)) {
                             worst = worst.max(assert_close(f, r, 1e-9, &what));
                         }

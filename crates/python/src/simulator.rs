@@ -8,8 +8,8 @@
 
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
-    BatchExtras, Error, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Shared,
-    SimConfig, Simulator, Sinusoid, State, Vehicle, Wind,
+    BatchExtras, Error, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Shared, SimConfig,
+    Simulator, Sinusoid, State, Vehicle, Wind,
 };
 use numpy::{
     IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
@@ -211,6 +211,14 @@ struct EffectsRun<'a> {
     return_speeds: bool,
 }
 
+/// What an effects rollout returns to Python: the samples, the motor speeds (or None), the
+/// failures.
+type EffectsResult<'py> = PyResult<(
+    Bound<'py, PyArray3<f64>>,
+    Option<Bound<'py, PyArray3<f64>>>,
+    Failures,
+)>;
+
 /// The outcome of an effects rollout: the samples (a fresh buffer, or `None` when written into
 /// `out`), the motor speeds, one outcome per trajectory.
 type EffectsOutcome = CoreResult<(
@@ -228,11 +236,7 @@ impl PySimulator {
         inputs: &B,
         run: &EffectsRun<'_>,
         out: Option<Bound<'py, PyArray3<f64>>>,
-    ) -> PyResult<(
-        Bound<'py, PyArray3<f64>>,
-        Option<Bound<'py, PyArray3<f64>>>,
-        Failures,
-    )> {
+    ) -> EffectsResult<'py> {
         let (batch, steps) = (run.x0.len(), run.steps);
         let samples = self.inner.samples(steps).map_err(CoreError)?;
         let n = self.inner.mixer().n_rotors();
@@ -272,7 +276,11 @@ impl PySimulator {
                     Ok((Some(q), speeds, outcomes))
                 })??;
                 let q = q.expect("a fresh buffer");
-                (q.into_pyarray(py).reshape([batch, samples, 12])?, speeds, outcomes)
+                (
+                    q.into_pyarray(py).reshape([batch, samples, 12])?,
+                    speeds,
+                    outcomes,
+                )
             }
             Some(arr) => {
                 if arr.shape() != [batch, samples, 12] {
@@ -298,10 +306,11 @@ impl PySimulator {
                             "a non-contiguous array",
                         ))
                     })?;
-                    let (_, speeds, outcomes) = interruptible(py, size, |cancel| -> EffectsOutcome {
-                        let (speeds, outcomes) = go(slice, cancel)?;
-                        Ok((None, speeds, outcomes))
-                    })??;
+                    let (_, speeds, outcomes) =
+                        interruptible(py, size, |cancel| -> EffectsOutcome {
+                            let (speeds, outcomes) = go(slice, cancel)?;
+                            Ok((None, speeds, outcomes))
+                        })??;
                     (speeds, outcomes)
                 };
                 (arr, speeds, outcomes)
@@ -567,14 +576,14 @@ impl PySimulator {
                 self.run_effects(py, &inputs, &effects, out)
             }
             (None, Some(u), _) => {
-                let input = HeldSpeeds::new(contiguous(u, "u")?, u.shape()[1]).map_err(CoreError)?;
+                let input =
+                    HeldSpeeds::new(contiguous(u, "u")?, u.shape()[1]).map_err(CoreError)?;
                 self.run_effects(py, &Shared(input), &effects, out)
             }
             (None, None, Some(v)) if v.len() == 4 => {
                 let [offset, amplitude, omega, phase]: [Vec<f64>; 4] =
                     v.try_into().expect("four arrays");
-                let input =
-                    Sinusoid::new(offset, amplitude, omega, phase).map_err(CoreError)?;
+                let input = Sinusoid::new(offset, amplitude, omega, phase).map_err(CoreError)?;
                 self.run_effects(py, &Shared(input), &effects, out)
             }
             (None, None, Some(_)) => {

@@ -4,11 +4,11 @@
 //! compiled with its `#[target_feature]`s (`task.rs`), called only after the CPU was checked.
 
 use super::inputs::{BatchSpeeds, SpeedSource};
-#[cfg(target_arch = "x86_64")]
-use super::lane_quat;
 use super::lane_models::{
     EulerLagrangeLanes, LaneModel, NewtonEulerLanes, RevisedEulerLagrangeLanes,
 };
+#[cfg(target_arch = "x86_64")]
+use super::lane_quat;
 #[cfg(target_arch = "x86_64")]
 use super::schedule::run_tasks;
 #[cfg(target_arch = "x86_64")]
@@ -109,7 +109,9 @@ fn by_isa_quat(
         supported(kernel) && width(kernel) > 1,
         "{kernel:?} unsupported"
     );
-    let motors = job.effects.map_or(0, |e| if e.motor() { n_rotors } else { 0 });
+    let motors = job
+        .effects
+        .map_or(0, |e| if e.motor() { n_rotors } else { 0 });
     match job.effects {
         None => isa_quat::<13, false>(kernel, job, source, samples, speeds, outcomes),
         Some(_) if motors <= 4 => {
@@ -205,7 +207,9 @@ fn by_isa<M: LaneModel>(
         supported(kernel) && width(kernel) > 1,
         "{kernel:?} unsupported"
     );
-    let motors = job.effects.map_or(0, |e| if e.motor() { n_rotors } else { 0 });
+    let motors = job
+        .effects
+        .map_or(0, |e| if e.motor() { n_rotors } else { 0 });
     // The paper's sequence gets kernels with its axes folded in at compile time; the other
     // eleven share kernels that read them at run time.
     let zyx = job.options.sequence == EulerSequence::Zyx;

@@ -198,14 +198,16 @@ pub fn flop_counts() -> Vec<ModelFlops> {
             let d = mix(&p.rotors, |i| speeds[i], |_| Counted(0.0), false);
             let mixer = take();
             let _ = match model {
-                ModelKind::NewtonEuler => {
-                    NewtonEulerLanes::derivative::<Counted, false>(&p, &options, &ax, &x, &t, &d, None)
-                }
-                ModelKind::EulerLagrange => {
-                    EulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, &x, &t, &d, None)
-                }
+                ModelKind::NewtonEuler => NewtonEulerLanes::derivative::<Counted, false>(
+                    &p, &options, &ax, &x, &t, &d, None,
+                ),
+                ModelKind::EulerLagrange => EulerLagrangeLanes::derivative::<Counted, false>(
+                    &p, &options, &ax, &x, &t, &d, None,
+                ),
                 ModelKind::RevisedEulerLagrange => {
-                    RevisedEulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, &x, &t, &d, None)
+                    RevisedEulerLagrangeLanes::derivative::<Counted, false>(
+                        &p, &options, &ax, &x, &t, &d, None,
+                    )
                 }
                 // ModelKind::ALL, the lane models, leaves it out.
                 ModelKind::NewtonEulerQuat => unreachable!("no lane model"),
@@ -225,14 +227,16 @@ pub fn flop_counts() -> Vec<ModelFlops> {
             let _ = ODE4.step_lanes(0.01, &x, |_, xi| {
                 let t = Trig::of([xi[3], xi[4], xi[5]]);
                 match model {
-                    ModelKind::NewtonEuler => {
-                        NewtonEulerLanes::derivative::<Counted, false>(&p, &options, &ax, xi, &t, &d, None)
-                    }
-                    ModelKind::EulerLagrange => {
-                        EulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, xi, &t, &d, None)
-                    }
+                    ModelKind::NewtonEuler => NewtonEulerLanes::derivative::<Counted, false>(
+                        &p, &options, &ax, xi, &t, &d, None,
+                    ),
+                    ModelKind::EulerLagrange => EulerLagrangeLanes::derivative::<Counted, false>(
+                        &p, &options, &ax, xi, &t, &d, None,
+                    ),
                     ModelKind::RevisedEulerLagrange => {
-                        RevisedEulerLagrangeLanes::derivative::<Counted, false>(&p, &options, &ax, xi, &t, &d, None)
+                        RevisedEulerLagrangeLanes::derivative::<Counted, false>(
+                            &p, &options, &ax, xi, &t, &d, None,
+                        )
                     }
                     ModelKind::NewtonEulerQuat => unreachable!("no lane model"),
                 }

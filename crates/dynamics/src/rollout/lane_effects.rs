@@ -86,7 +86,9 @@ impl<L: Lane> EffectLanes<L> {
                 .collect(),
             hub_rates: (0..n)
                 .map(|i| {
-                    std::array::from_fn(|c| std::array::from_fn(|r| L::from_fn(|l| rates(l, i)[(r, c)])))
+                    std::array::from_fn(|c| {
+                        std::array::from_fn(|r| L::from_fn(|l| rates(l, i)[(r, c)]))
+                    })
                 })
                 .collect(),
         }
@@ -193,7 +195,7 @@ pub enum WindLanes<'a, L: Lane> {
         phase: Vec3<L>,
     },
     /// Anything else: each lane's wind evaluated by `Wind::at`.
-    Each([Wind<'a>; 8]),
+    Each(Box<[Wind<'a>; 8]>),
 }
 
 impl<'a, L: Lane> WindLanes<'a, L> {
@@ -204,7 +206,10 @@ impl<'a, L: Lane> WindLanes<'a, L> {
         if lanes.iter().all(Wind::is_calm) {
             return Self::Calm;
         }
-        if lanes.iter().all(|w| matches!(w, Wind::Constant(_) | Wind::Calm)) {
+        if lanes
+            .iter()
+            .all(|w| matches!(w, Wind::Constant(_) | Wind::Calm))
+        {
             let c = |l: usize, j: usize| match lanes[l] {
                 Wind::Constant(w) => w[j],
                 _ => 0.0,
@@ -242,7 +247,7 @@ impl<'a, L: Lane> WindLanes<'a, L> {
                 phase: field(3),
             };
         }
-        Self::Each(each)
+        Self::Each(Box::new(each))
     }
 
     /// The wind every lane of every chunk of `chunks` has, if they all have the same one.
@@ -261,8 +266,7 @@ impl<'a, L: Lane> WindLanes<'a, L> {
             Self::Calm => {}
             Self::Fixed(w) => out[..times.len()].fill(*w),
             Self::Held(rows) => {
-                let w: Vec3<L> =
-                    std::array::from_fn(|j| L::from_fn(|l| rows[l][3 * step + j]));
+                let w: Vec3<L> = std::array::from_fn(|j| L::from_fn(|l| rows[l][3 * step + j]));
                 out[..times.len()].fill(w);
             }
             Self::Sine {

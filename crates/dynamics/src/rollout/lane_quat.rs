@@ -46,21 +46,9 @@ fn rotation<L: Lane>(q: [L; 4]) -> [Vec3<L>; 3] {
     let (xy, xz, yz) = (x * y, x * z, y * z);
     let (wx, wy, wz) = (w * x, w * y, w * z);
     [
-        [
-            (-s).mul_add(yy + zz, one),
-            s * (xy + wz),
-            s * (xz - wy),
-        ],
-        [
-            s * (xy - wz),
-            (-s).mul_add(xx + zz, one),
-            s * (yz + wx),
-        ],
-        [
-            s * (xz + wy),
-            s * (yz - wx),
-            (-s).mul_add(xx + yy, one),
-        ],
+        [(-s).mul_add(yy + zz, one), s * (xy + wz), s * (xz - wy)],
+        [s * (xy - wz), (-s).mul_add(xx + zz, one), s * (yz + wx)],
+        [s * (xz + wy), s * (yz - wx), (-s).mul_add(xx + yy, one)],
     ]
 }
 
@@ -140,7 +128,10 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
     let fx = if FX { job.effects } else { None };
     let motor = fx.is_some_and(|e| e.motor());
     let motor_rows = if motor { n_rotors } else { 0 };
-    assert!(D >= NATIVE + motor_rows, "a {D}-component state holds no {motor_rows} motor speeds");
+    assert!(
+        D >= NATIVE + motor_rows,
+        "a {D}-component state holds no {motor_rows} motor speeds"
+    );
     let mut out = TaskOutput::new(samples, speeds_out, motor_rows, outcomes, job.first + first);
     let trajectories: [[usize; 8]; GROUP] =
         std::array::from_fn(|c| std::array::from_fn(|l| first + (c * w + l).min(count - 1)));

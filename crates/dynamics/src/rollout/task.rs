@@ -28,12 +28,12 @@ use super::lane_effects::{EffectLanes, WindLanes};
 use super::lane_models::{LaneModel, LaneState, VehicleLanes};
 use super::schedule::GROUP;
 use super::Record;
+use crate::effects::Wind;
 use crate::error::Result;
 use crate::lanes::{Lane, Shuffle};
 use crate::models::{ModelOptions, State};
 use crate::scheme::{Tableau, MAX_STAGES};
 use crate::sequence::{EulerSequence, Trig};
-use crate::effects::Wind;
 use crate::vehicle::{mix, Drive, RigidBody, Vehicle};
 
 /// Which vehicle each trajectory flies.
@@ -149,7 +149,10 @@ pub(super) fn task<
     // With first-order motors the speeds are states: rows 12..12 + n of the chunk's state.
     let motor = fx.is_some_and(|e| e.motor());
     let motor_rows = if motor { n_rotors } else { 0 };
-    assert!(D >= 12 + motor_rows, "a {D}-component state holds no {motor_rows} motor speeds");
+    assert!(
+        D >= 12 + motor_rows,
+        "a {D}-component state holds no {motor_rows} motor speeds"
+    );
     let mut out = TaskOutput::new(samples, speeds_out, motor_rows, outcomes, job.first + first);
     // Lane l of chunk c is trajectory trajectories[c][l] (index in the job), the tail
     // repeating the last one.
@@ -180,8 +183,15 @@ pub(super) fn task<
     let mut eta2 = [L::splat(0.0); GROUP];
     for c in 0..chunks {
         let lanes = w.min(count - c * w);
-        (alive[c], x[c]) =
-            start::<M, L, D>(job, &axes, &trajectories[c], lanes, c * w, motor_rows, &mut out);
+        (alive[c], x[c]) = start::<M, L, D>(
+            job,
+            &axes,
+            &trajectories[c],
+            lanes,
+            c * w,
+            motor_rows,
+            &mut out,
+        );
     }
     let shared = source.shared();
     // With motors the rotor accelerations are the motor's, not the input's.
@@ -260,7 +270,12 @@ pub(super) fn task<
             eta2[c] = xc[4];
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
-                out.write_lanes(&M::q_from_native(&axes, &native, &trig), alive[c], c * w, slot);
+                out.write_lanes(
+                    &M::q_from_native(&axes, &native, &trig),
+                    alive[c],
+                    c * w,
+                    slot,
+                );
                 out.write_speeds(&xc, 12, alive[c], c * w, slot);
             }
             if last {
@@ -437,7 +452,10 @@ fn start<M: LaneModel, L: Shuffle, const D: usize>(
                 if job.record.keeps(0, job.steps) {
                     out.write_q0(chunk_start + l, &job.q0[b]);
                     if motor_rows > 0 {
-                        out.write_speeds0(chunk_start + l, &u0[b * motor_rows..(b + 1) * motor_rows]);
+                        out.write_speeds0(
+                            chunk_start + l,
+                            &u0[b * motor_rows..(b + 1) * motor_rows],
+                        );
                     }
                 }
             }
