@@ -60,6 +60,8 @@ mod lane_models;
 mod memory;
 mod schedule;
 mod sine_lanes;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod stepping;
 mod task;
 
 #[doc(hidden)]

@@ -7,9 +7,14 @@
 //! so stepping `N` steps in any number of calls is **bit-identical** to one
 //! [`Simulator::rollout`] on the reference kernel with the same held rows: the same tableau,
 //! the same derivative, the same stage times, the same checks (tested for every model, every
-//! scheme and several batch sizes). The fast SIMD kernels of the rollouts agree with the
-//! reference path to rounding; the stepper runs the reference path (a stepper on the lane
-//! engine is future work).
+//! scheme and several batch sizes).
+//!
+//! Two engines, as for rollouts ([`Kernel`]): on the fast kernels (the default where the CPU
+//! has them, for the Euler-angle models) the states stay in structure-of-arrays lanes between
+//! calls and are advanced by the rollout kernels' own code (`rollout/stepping.rs`), bit-identical
+//! to a fast-kernel rollout; on the reference path (`kernel = Reference`, and always for
+//! `ne-quat`, which has no fast kernel yet) one trajectory at a time through `models/*.rs`,
+//! bit-identical to a reference rollout. The stepper has no motor or wind yet.
 //!
 //! A trajectory that reaches the Euler singularity (models with Euler angles) or a non-finite
 //! state stops: its [`Status`] names the step, its `q` reads NaN (as a rollout's
@@ -23,7 +28,9 @@ use crate::models::{
     EulerLagrange, Model, ModelKind, NewtonEuler, NewtonEulerQuat, QuatState, RevisedEulerLagrange,
     State,
 };
-use crate::rollout::{check_finite, SampleCheck, SimConfig, Simulator};
+#[cfg(target_arch = "x86_64")]
+use crate::rollout::stepping::{lane_kernel, LaneStepper, Settings};
+use crate::rollout::{check_finite, Kernel, SampleCheck, SimConfig, Simulator};
 use crate::scheme::Tableau;
 use crate::vehicle::{Mixer, RigidBody, Vehicle};
 
@@ -63,7 +70,7 @@ impl Status {
         }
     }
 
-    fn of(e: &Error) -> Self {
+    pub(crate) fn of(e: &Error) -> Self {
         match *e {
             // A step that cannot resolve the dynamics near the singularity stops there too.
             Error::Singularity { step, .. } | Error::Unresolved { step, .. } => {
@@ -138,9 +145,21 @@ pub struct Stepper {
     config: SimConfig,
     body: RigidBody,
     mixer: Mixer,
-    /// Per-trajectory bodies and mixers (domain randomization), or none for the shared vehicle.
-    fleet: Option<Vec<(RigidBody, Mixer)>>,
-    slots: Slots,
+    vehicle: Vehicle,
+    /// Per-trajectory bodies, mixers and vehicles (domain randomization), or none for the
+    /// shared vehicle.
+    fleet: Option<Vec<(RigidBody, Mixer, Vehicle)>>,
+    engine: Engine,
+}
+
+/// Where the states live and which code advances them.
+#[derive(Clone, Debug)]
+enum Engine {
+    /// One trajectory at a time through `models/*.rs`.
+    Reference(Slots),
+    /// In lanes, on the fast kernels (`rollout/stepping.rs`), `.1` the kernel.
+    #[cfg(target_arch = "x86_64")]
+    Lanes(LaneStepper, Kernel),
 }
 
 impl Simulator {
@@ -156,7 +175,7 @@ impl Simulator {
                     bodies
                         .into_iter()
                         .zip(v)
-                        .map(|(b, v)| Ok((b, v.mixer()?)))
+                        .map(|(b, v)| Ok((b, v.mixer()?, v.clone())))
                         .collect::<Result<Vec<_>>>()?,
                 )
             }
@@ -167,14 +186,36 @@ impl Simulator {
         } else {
             Slots::Quat(vec![empty(QuatState::zeros()); q0.len()])
         };
+        let body = self.vehicle().body()?;
+        let mut engine = Engine::Reference(slots);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(kernel) = lane_kernel(self.kernel(), config.model, q0.len()) {
+            check_finite_rows(q0)?;
+            let settings = Settings {
+                model: config.model,
+                options: config.options,
+                dt: config.dt,
+                tol: config.singularity_tolerance,
+                tableau: config.scheme.tableau(),
+            };
+            let vehicle = |b: usize| match &fleet {
+                Some(f) => (&f[b].0, &f[b].2),
+                None => (&body, self.vehicle()),
+            };
+            let lanes = LaneStepper::new(settings, kernel, q0, &vehicle, fleet.is_some());
+            engine = Engine::Lanes(lanes, kernel);
+        }
         let mut stepper = Stepper {
             config,
-            body: self.vehicle().body()?,
+            body,
             mixer: self.mixer().clone(),
+            vehicle: self.vehicle().clone(),
             fleet,
-            slots,
+            engine,
         };
-        stepper.reset(&vec![true; q0.len()], q0)?;
+        if let Engine::Reference(_) = stepper.engine {
+            stepper.reset(&vec![true; q0.len()], q0)?;
+        }
         Ok(stepper)
     }
 }
@@ -189,12 +230,55 @@ fn empty<X>(x: X) -> Slot<X> {
     }
 }
 
+/// The first non-finite component of `q0`, as an error naming it.
+fn check_finite_rows(q0: &[State]) -> Result<()> {
+    check_finite_masked(None, q0)
+}
+
+fn check_finite_masked(mask: Option<&[bool]>, q0: &[State]) -> Result<()> {
+    for (b, q) in q0.iter().enumerate() {
+        if mask.is_some_and(|m| !m[b]) {
+            continue;
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                format!("q0[{b}, {i}]"),
+                "a finite number",
+                q[i],
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Stepper {
     /// Number of trajectories.
     pub fn batch(&self) -> usize {
-        match &self.slots {
-            Slots::Euler(s) => s.len(),
-            Slots::Quat(s) => s.len(),
+        match &self.engine {
+            Engine::Reference(Slots::Euler(s)) => s.len(),
+            Engine::Reference(Slots::Quat(s)) => s.len(),
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(l, _) => l.batch(),
+        }
+    }
+
+    /// The engine that advances the states: [`Kernel::Reference`], [`Kernel::Avx2`] or
+    /// [`Kernel::Avx512`] (see the [module docs](self)).
+    pub fn kernel(&self) -> Kernel {
+        match &self.engine {
+            Engine::Reference(_) => Kernel::Reference,
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(_, k) => *k,
+        }
+    }
+
+    /// Steps taken since the reset and status of trajectory `b`.
+    fn trajectory(&self, b: usize) -> (usize, Status) {
+        match &self.engine {
+            Engine::Reference(Slots::Euler(s)) => (s[b].step, s[b].status),
+            Engine::Reference(Slots::Quat(s)) => (s[b].step, s[b].status),
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(l, _) => l.trajectory(b),
         }
     }
 
@@ -228,22 +312,22 @@ impl Stepper {
                 format!("({}, 12)", q0.len()),
             ));
         }
-        for (b, (q, _)) in q0.iter().zip(mask).enumerate().filter(|(_, (_, &m))| m) {
-            if let Some(i) = q.iter().position(|v| !v.is_finite()) {
-                return Err(Error::invalid(
-                    format!("q0[{b}, {i}]"),
-                    "a finite number",
-                    q[i],
-                ));
-            }
-        }
+        check_finite_masked(Some(mask), q0)?;
         let cfg = self.config;
         let check =
             SampleCheck::<f64>::new(cfg.options.sequence, cfg.dt, cfg.singularity_tolerance);
         let opts = cfg.options;
         let (body, fleet) = (self.body, &self.fleet);
         let body_of = |b: usize| fleet.as_ref().map_or(body, |f| f[b].0);
-        match &mut self.slots {
+        let slots = match &mut self.engine {
+            Engine::Reference(slots) => slots,
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => {
+                lanes.reset(mask, q0);
+                return Ok(());
+            }
+        };
+        match slots {
             Slots::Euler(slots) => {
                 for (b, slot) in slots.iter_mut().enumerate().filter(|(b, _)| mask[*b]) {
                     let q = &q0[b];
@@ -317,14 +401,18 @@ impl Stepper {
                     v.n_rotors(),
                 ));
             }
-            new.push((b, (v.body()?, v.mixer()?)));
+            new.push((b, (v.body()?, v.mixer()?, v.clone())));
         }
-        let (body, mixer) = (self.body, &self.mixer);
+        let (body, mixer, vehicle) = (self.body, &self.mixer, &self.vehicle);
         let fleet = self
             .fleet
-            .get_or_insert_with(|| vec![(body, mixer.clone()); batch]);
+            .get_or_insert_with(|| vec![(body, mixer.clone(), vehicle.clone()); batch]);
         for (b, entry) in new {
             fleet[b] = entry;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let Engine::Lanes(lanes, _) = &mut self.engine {
+            lanes.set_vehicles(mask, &|b| (&fleet[b].0, &fleet[b].2));
         }
         Ok(())
     }
@@ -346,6 +434,14 @@ impl Stepper {
         let opts = cfg.options;
         let (body, mixer, fleet) = (self.body, &self.mixer, self.fleet.as_deref());
         let tab = cfg.scheme.tableau();
+        let slots = match &mut self.engine {
+            Engine::Reference(slots) => slots,
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => {
+                lanes.step(u, steps);
+                return Ok(());
+            }
+        };
         let env = Env {
             cfg: &cfg,
             body,
@@ -355,7 +451,7 @@ impl Stepper {
             n,
             steps,
         };
-        match &mut self.slots {
+        match slots {
             Slots::Euler(slots) => {
                 match cfg.model {
                     ModelKind::NewtonEuler => {
@@ -388,13 +484,15 @@ impl Stepper {
             ));
         }
         let rows = out.chunks_exact_mut(12);
-        match &self.slots {
-            Slots::Euler(s) => rows
+        match &self.engine {
+            Engine::Reference(Slots::Euler(s)) => rows
                 .zip(s)
                 .for_each(|(o, s)| o.copy_from_slice(s.q.as_slice())),
-            Slots::Quat(s) => rows
+            Engine::Reference(Slots::Quat(s)) => rows
                 .zip(s)
                 .for_each(|(o, s)| o.copy_from_slice(s.q.as_slice())),
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => lanes.read_q(out),
         }
         Ok(())
     }
@@ -411,25 +509,15 @@ impl Stepper {
             ));
         }
         let dt = self.config.dt;
-        match &self.slots {
-            Slots::Euler(s) => out
-                .iter_mut()
-                .zip(s)
-                .for_each(|(o, s)| *o = s.step as f64 * dt),
-            Slots::Quat(s) => out
-                .iter_mut()
-                .zip(s)
-                .for_each(|(o, s)| *o = s.step as f64 * dt),
+        for (b, o) in out.iter_mut().enumerate() {
+            *o = self.trajectory(b).0 as f64 * dt;
         }
         Ok(())
     }
 
     /// The status of every trajectory.
     pub fn status(&self) -> Vec<Status> {
-        match &self.slots {
-            Slots::Euler(s) => s.iter().map(|s| s.status).collect(),
-            Slots::Quat(s) => s.iter().map(|s| s.status).collect(),
-        }
+        (0..self.batch()).map(|b| self.trajectory(b).1).collect()
     }
 
     /// Writes the status codes ([`Status::code`]) and the step each stopped trajectory
@@ -443,13 +531,10 @@ impl Stepper {
                 format!("({},)", codes.len().min(steps.len())),
             ));
         }
-        let mut put = |b: usize, s: Status| {
+        for b in 0..batch {
+            let s = self.trajectory(b).1;
             codes[b] = s.code();
             steps[b] = s.step().map_or(-1, |k| k as i64);
-        };
-        match &self.slots {
-            Slots::Euler(s) => s.iter().enumerate().for_each(|(b, s)| put(b, s.status)),
-            Slots::Quat(s) => s.iter().enumerate().for_each(|(b, s)| put(b, s.status)),
         }
         Ok(())
     }
@@ -460,7 +545,7 @@ struct Env<'a> {
     cfg: &'a SimConfig,
     body: RigidBody,
     mixer: &'a Mixer,
-    fleet: Option<&'a [(RigidBody, Mixer)]>,
+    fleet: Option<&'a [(RigidBody, Mixer, Vehicle)]>,
     u: &'a [f64],
     n: usize,
     steps: usize,

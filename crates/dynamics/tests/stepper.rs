@@ -1,10 +1,14 @@
-//! The stateful stepper equals the reference rollout bit for bit under the same held inputs,
-//! for every model and scheme, alone and in batches (parallel from 64 on), with a shared
-//! vehicle and with one vehicle per trajectory; stopped trajectories, resets and bad input.
+//! The stateful stepper equals the rollout of its kernel bit for bit under the same held
+//! inputs: the reference stepper the reference rollout for every model and scheme, the lane
+//! stepper the fast-kernel rollout (AVX2 and AVX-512, where the CPU has them) for every
+//! Euler-angle model, scheme and a non-`zyx` sequence; alone and in batches (parallel from 64
+//! on the reference path, 256 on the lanes), with a shared vehicle and with one vehicle per
+//! trajectory; stopped trajectories, resets and bad input.
 
 use fastrotor_dynamics::stepper::Status;
 use fastrotor_dynamics::{
-    HeldBatch, Kernel, ModelKind, Scheme, SimConfig, Simulator, State, Vehicle,
+    EulerSequence, HeldBatch, Kernel, ModelKind, ModelOptions, Scheme, SimConfig, Simulator, State,
+    Vehicle,
 };
 
 fn q0s(batch: usize) -> Vec<State> {
@@ -36,15 +40,37 @@ fn speeds(c: usize, b: usize) -> [f64; 4] {
 }
 
 fn check(model: ModelKind, scheme: Scheme, batch: usize, vehicles: Option<&[Vehicle]>) {
+    check_on(
+        Kernel::Reference,
+        EulerSequence::Zyx,
+        model,
+        scheme,
+        batch,
+        vehicles,
+    )
+}
+
+fn check_on(
+    kernel: Kernel,
+    sequence: EulerSequence,
+    model: ModelKind,
+    scheme: Scheme,
+    batch: usize,
+    vehicles: Option<&[Vehicle]>,
+) {
     let config = SimConfig {
         model,
         scheme,
         dt: 0.01,
+        options: ModelOptions {
+            sequence,
+            ..ModelOptions::default()
+        },
         ..SimConfig::default()
     };
     let sim = Simulator::new(Vehicle::paper(), config)
         .unwrap()
-        .with_kernel(Kernel::Reference)
+        .with_kernel(kernel)
         .unwrap();
     let calls = [2usize, 1, 4, 3];
     let total: usize = calls.iter().sum();
@@ -69,7 +95,21 @@ fn check(model: ModelKind, scheme: Scheme, batch: usize, vehicles: Option<&[Vehi
     };
     assert!(outcomes.iter().all(|o| o.is_ok()));
     let mut stepper = sim.stepper(&q0, vehicles).unwrap();
+    if kernel == Kernel::Reference {
+        assert_eq!(stepper.kernel(), Kernel::Reference);
+    } else {
+        assert_ne!(stepper.kernel(), Kernel::Reference, "{kernel:?} B={batch}");
+    }
     let mut q = vec![0.0; batch * 12];
+    stepper.read_q(&mut q).unwrap();
+    for b in 0..batch {
+        let first = &expected[b * (total + 1) * 12..(b * (total + 1) + 1) * 12];
+        assert_eq!(
+            q[b * 12..b * 12 + 12],
+            *first,
+            "q before the first step is q0 itself"
+        );
+    }
     let mut k = 0;
     for (c, &n) in calls.iter().enumerate() {
         let row: Vec<f64> = (0..batch).flat_map(|b| speeds(c, b)).collect();
@@ -103,6 +143,58 @@ fn stepper_is_bit_identical_to_the_reference_rollout() {
     }
 }
 
+/// The fast kernels this CPU runs.
+fn fast_kernels() -> Vec<Kernel> {
+    [Kernel::Avx2, Kernel::Avx512]
+        .into_iter()
+        .filter(|k| k.is_supported())
+        .collect()
+}
+
+#[test]
+fn lane_stepper_is_bit_identical_to_the_fast_rollout() {
+    for kernel in fast_kernels() {
+        for model in ModelKind::EVERY
+            .into_iter()
+            .filter(|m| m.has_euler_singularity())
+        {
+            for scheme in Scheme::ALL {
+                for batch in [1, 3, 8, 13] {
+                    check_on(kernel, EulerSequence::Zyx, model, scheme, batch, None);
+                }
+            }
+            check_on(kernel, EulerSequence::Zyx, model, Scheme::Ode3, 300, None);
+            for sequence in [EulerSequence::Xyz, EulerSequence::Zxz] {
+                check_on(kernel, sequence, model, Scheme::Ode4, 11, None);
+            }
+        }
+    }
+}
+
+#[test]
+fn lane_stepper_with_one_vehicle_per_trajectory_is_bit_identical_too() {
+    let vehicles: Vec<Vehicle> = (0..300)
+        .map(|b| Vehicle {
+            mass: 1.1 + 0.001 * b as f64,
+            ..Vehicle::paper()
+        })
+        .collect();
+    for kernel in fast_kernels() {
+        for model in [ModelKind::NewtonEuler, ModelKind::RevisedEulerLagrange] {
+            check_on(
+                kernel,
+                EulerSequence::Zyx,
+                model,
+                Scheme::Ode3,
+                300,
+                Some(&vehicles),
+            );
+            let few = Some(&vehicles[..3]);
+            check_on(kernel, EulerSequence::Zyx, model, Scheme::Ode4, 3, few);
+        }
+    }
+}
+
 #[test]
 fn stepper_with_one_vehicle_per_trajectory_is_bit_identical_too() {
     let vehicles: Vec<Vehicle> = (0..70)
@@ -119,11 +211,20 @@ fn stepper_with_one_vehicle_per_trajectory_is_bit_identical_too() {
 
 #[test]
 fn a_stopped_trajectory_keeps_its_status_until_reset() {
+    for kernel in [Kernel::Reference].into_iter().chain(fast_kernels()) {
+        stopped_on(kernel);
+    }
+}
+
+fn stopped_on(kernel: Kernel) {
     let config = SimConfig {
         model: ModelKind::NewtonEuler,
         ..SimConfig::default()
     };
-    let sim = Simulator::new(Vehicle::paper(), config).unwrap();
+    let sim = Simulator::new(Vehicle::paper(), config)
+        .unwrap()
+        .with_kernel(kernel)
+        .unwrap();
     // Trajectory 1 pitches up into the singularity; trajectory 0 hovers.
     let mut q0 = vec![State::zeros(); 2];
     q0[1][4] = 1.5;
@@ -193,7 +294,16 @@ fn bad_input_is_refused_naming_the_argument() {
 
 #[test]
 fn set_vehicles_then_reset_equals_a_stepper_made_with_them() {
-    let sim = Simulator::new(Vehicle::paper(), SimConfig::default()).unwrap();
+    for kernel in [Kernel::Reference].into_iter().chain(fast_kernels()) {
+        set_vehicles_on(kernel);
+    }
+}
+
+fn set_vehicles_on(kernel: Kernel) {
+    let sim = Simulator::new(Vehicle::paper(), SimConfig::default())
+        .unwrap()
+        .with_kernel(kernel)
+        .unwrap();
     let heavy = Vehicle {
         mass: 1.4,
         ..Vehicle::paper()
