@@ -4,12 +4,13 @@
 
 1. B = 1: the cost of one ``Stepper.step(u)`` call from Python (one ``ode3`` step of the
    paper vehicle), through the public method and through the compiled method directly, and
-   with ``out=`` (step and read in one call). Goal: at most 1.5 us.
-2. B = 4096: stepper steps per second (``step(u)`` once per step, new held speeds each call,
-   ``out=`` reused) against ``Simulator.rollout`` of the same steps with held per-trajectory
-   inputs ``(B, N, n_rotors)`` into a reused ``out=`` buffer, on the reference kernel (the one
-   the stepper runs, bit for bit) and on the default fast kernel. Goal: at least 70 % of the
-   rollout.
+   with ``out=`` (step and read in one call), on the default engine (the fast kernels' lanes
+   for ``ne`` and ``rel``; ``ne-quat`` runs on the reference path). Goal: at most 1.5 us.
+2. B in {1, 64, 1024, 4096}: stepper steps per second (``step(u, 1, out=q)`` once per step,
+   new held speeds each call) against ``Simulator.rollout`` of the same steps with held
+   per-trajectory inputs ``(B, N, n_rotors)`` into a reused ``out=`` buffer, side by side on
+   the same kernel: the default (fast) one and the reference path. Goal at B = 4096: the
+   stepper at least 70 % of the rollout.
 
 Best of several repeats; the machine and load average are printed.
 """
@@ -95,23 +96,24 @@ def throughput(model: str, batch: int, steps: int, repeats: int) -> dict[str, fl
     u_held = np.ascontiguousarray(u_rows.transpose(1, 0, 2))
     q0 = np.zeros((batch, 12))
     result: dict[str, float] = {}
-    for kernel in ("reference", "auto"):
+    for kernel in ("auto", "reference"):
         sim = fr.Simulator(VEH, model=model, scheme="ode3", dt=0.01, kernel=kernel)
         out = np.empty((batch, steps + 1, 12))
         t = best(lambda sim=sim, out=out: sim.rollout(q0, u_held, out=out), repeats)
-        result[f"rollout_{sim.kernel}"] = batch * steps / t
-    sim = fr.Simulator(VEH, model=model, scheme="ode3", dt=0.01, kernel="reference")
-    stepper = sim.stepper(q0)
-    q = np.empty((batch, 12))
+        stepper = sim.stepper(q0)
+        q = np.empty((batch, 12))
+        mask = np.ones(batch, dtype=bool)
 
-    def run() -> None:
-        stepper.reset(np.ones(batch, dtype=bool), q0)
-        for k in range(steps):
-            stepper.step(u_rows[k], 1, q)
+        def run(stepper=stepper, q=q, mask=mask) -> None:
+            stepper.reset(mask, q0)
+            for k in range(steps):
+                stepper.step(u_rows[k], 1, q)
 
-    result["stepper"] = batch * steps / best(run, repeats)
+        name = "fast" if kernel == "auto" else "reference"
+        result[f"rollout_{name}"] = batch * steps / t
+        result[f"stepper_{name}"] = batch * steps / best(run, repeats)
+        result[f"engine_{name}"] = stepper.kernel  # type: ignore[assignment]
     return result
-
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -131,16 +133,17 @@ def main() -> None:
         print(
             f"  {model:8s} public {c['public']:.2f}  compiled {c['compiled']:.2f}  public with out= {c['public_out']:.2f}"
         )
-    print(f"\nB = 4096, {steps} steps of ode3 (steps/s; stepper / rollout):")
-    for model in ("ne", "rel", "ne-quat"):
-        r = throughput(model, 4096, steps, repeats)
-        report["throughput"][model] = r
-        ref = r["rollout_reference"]
-        fast = max(v for k, v in r.items() if k.startswith("rollout_"))
-        print(
-            f"  {model:8s} stepper {r['stepper']:.3g}  rollout(reference) {ref:.3g}  "
-            f"rollout(fast) {fast:.3g}  -> {r['stepper'] / ref:.0%} of reference, {r['stepper'] / fast:.0%} of fast"
-        )
+    for batch in (1, 64, 1024, 4096):
+        print(f"\nB = {batch}, {steps} steps of ode3 (steps/s; stepper / rollout on the same kernel):")
+        report["throughput"][str(batch)] = {}
+        for model in ("ne", "rel", "ne-quat"):
+            r = throughput(model, batch, steps, repeats if batch < 1024 else 3)
+            report["throughput"][str(batch)][model] = r
+            print(
+                f"  {model:8s} fast ({r['engine_fast']}): stepper {r['stepper_fast']:.3g}  rollout {r['rollout_fast']:.3g}"
+                f"  -> {r['stepper_fast'] / r['rollout_fast']:.0%};   reference: stepper {r['stepper_reference']:.3g}"
+                f"  rollout {r['rollout_reference']:.3g}  -> {r['stepper_reference'] / r['rollout_reference']:.0%}"
+            )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=1)

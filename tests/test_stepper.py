@@ -1,5 +1,6 @@
-"""fastrotor.Stepper: bit-identical to the reference rollout under the same held inputs (every
-model, B in {1, 5, 64}), out= variants, resets, statuses, threads and bad input."""
+"""fastrotor.Stepper: bit-identical to the rollout of its kernel under the same held inputs
+(reference: every model, B in {1, 5, 64}; the fast lanes: every Euler-angle model, B in
+{1, 5, 64, 300}), out= variants, resets, statuses, threads and bad input."""
 
 from __future__ import annotations
 
@@ -29,7 +30,21 @@ def _speeds(call: int, batch: int) -> np.ndarray:
 @pytest.mark.parametrize("model", fr.ALL_MODELS)
 @pytest.mark.parametrize("batch", [1, 5, 64])
 def test_stepper_equals_the_reference_rollout_bit_for_bit(model, batch):
-    sim = fr.Simulator(PAPER, model=model, scheme="ode3", dt=0.01, kernel="reference")
+    _bit_identical(fr.Simulator(PAPER, model=model, scheme="ode3", dt=0.01, kernel="reference"), batch)
+
+
+@pytest.mark.parametrize("model", fr.MODELS)
+@pytest.mark.parametrize("batch", [1, 5, 64, 300])
+@pytest.mark.parametrize("scheme", ["ode3", "ode4"])
+def test_lane_stepper_equals_the_default_rollout_bit_for_bit(model, batch, scheme):
+    sim = fr.Simulator(PAPER, model=model, scheme=scheme, dt=0.01)
+    if sim.kernel == "reference":
+        pytest.skip("this CPU has no fast kernel")
+    assert sim.stepper(_q0(batch)).kernel in ("avx2", "avx512")
+    _bit_identical(sim, batch)
+
+
+def _bit_identical(sim: fr.Simulator, batch: int) -> None:
     calls = [3, 1, 2, 4]
     u = np.concatenate([np.repeat(_speeds(c, batch)[:, None, :], n, axis=1) for c, n in enumerate(calls)], axis=1)
     expected = sim.rollout(_q0(batch), u)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from . import control, identify, sweep
 from ._core import __version__
 from .control import ClosedLoop, Gains, Helix
+from .cost import QuadraticCost
 from .errors import IntegrationError, SingularityError
 from .kinematics import SEQUENCES, coriolis, rotation_matrix, singularity_distance, w_matrix, w_partials
 from .metrics import BLOCKS, block_rmse, rmse
@@ -37,6 +38,7 @@ __all__ = [
     "MODELS",
     "ORDERS",
     "PRESETS",
+    "QuadraticCost",
     "Drag",
     "Motor",
     "Rotor",

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from . import _checks, _core
 from .stepper import Stepper
 from .vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from .cost import QuadraticCost
 
 # The names the Rust core accepts, from its own tables.
 #: The models: Newton-Euler, literature Euler-Lagrange, revised Euler-Lagrange.
@@ -438,6 +441,7 @@ class Simulator:
         rotor_speeds0: Any = None,
         wind: Any = None,
         return_rotor_speeds: bool = False,
+        cost: QuadraticCost | None = None,
     ) -> Any:
         """Integrate from ``q0`` under rotor speeds ``u`` (rad/s).
 
@@ -474,7 +478,16 @@ class Simulator:
         ``u`` (N+1, n) / (B, N+1, n) at the samples of ``q`` (a first-order motor only). These
         rollouts run on the reference path (``kernel`` "auto" or "reference"), trajectory by
         trajectory; ``vehicles`` and ``out`` are not available with them yet.
+
+        ``cost``: a :class:`fastrotor.QuadraticCost`; the rollout then returns its value per
+        trajectory, (B,) (a float for a (12,) ``q0``), accumulated in Rust step by step (no
+        trajectory is stored; ``out``, ``rotor_speeds0`` and ``wind`` must be None).
         """
+        if cost is not None:
+            for arg, value in (("out", out), ("rotor_speeds0", rotor_speeds0), ("wind", wind)):
+                if value is not None:
+                    raise ValueError(f"{arg} must be None with cost=, got {type(value).__name__}")
+            return cost._rollout(self, q0, u, steps, threads, on_error, vehicles)
         x0 = _checks.floats("q0", q0, copy=False)
         single = x0.ndim == 1
         if x0.shape[-1:] != (12,) or x0.ndim not in (1, 2):

@@ -5,7 +5,10 @@ The native state of every trajectory stays in Rust between calls; a call holds i
 ``(B, n_rotors)`` speeds over its steps (a zero-order hold, like a held rollout input), releases
 the GIL and allocates nothing when given ``out``. Stepping N steps in any number of calls gives
 bit for bit the samples of :meth:`fastrotor.Simulator.rollout` with ``kernel="reference"`` and
-the same held rows (the fast SIMD kernels agree with those to rounding).
+the same held rows on the same kernel: on the fast SIMD kernels (the default, for the
+Euler-angle models) the states stay in the kernels' lanes between calls and the samples equal
+a default rollout's; with ``kernel="reference"`` (and always for ``"ne-quat"``) they equal a
+``kernel="reference"`` rollout's. :attr:`Stepper.kernel` names the engine.
 """
 
 from __future__ import annotations
@@ -65,6 +68,8 @@ class Stepper:
         self.batch: int = core.batch
         self.n_rotors: int = core.n_rotors
         self.dt: float = core.dt
+        #: The engine: "reference", "avx2" or "avx512".
+        self.kernel: str = core.kernel
 
     def __repr__(self) -> str:
         return f"Stepper(batch={self.batch}, model={self.simulator.model!r}, dt={self.dt})"

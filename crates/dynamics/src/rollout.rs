@@ -51,6 +51,7 @@
 //! fresh pages, which for a large batch costs as much as the integration.
 
 // The fast kernels, by concern.
+mod cost;
 mod dispatch;
 mod failure;
 mod flop_count;
@@ -64,6 +65,7 @@ mod sine_lanes;
 pub(crate) mod stepping;
 mod task;
 
+pub use cost::{QuadraticCost, Weights};
 #[doc(hidden)]
 pub use flop_count::{flop_counts, ModelFlops, OpCounts};
 
@@ -384,6 +386,7 @@ impl Simulator {
             fleet,
             first,
             cancel: &self.cancel,
+            cost: None,
         }
     }
 
@@ -898,6 +901,37 @@ impl Simulator {
         Ok(bodies)
     }
 
+    /// Integrates `q0.len()` trajectories as [`Simulator::rollout_batch`] (or, with
+    /// `vehicles`, [`Simulator::rollout_batch_vehicles`]) and returns the [`QuadraticCost`] of
+    /// each (NaN for a failed one), its final state (`(batch, 12)`) and its outcome; no
+    /// trajectory is stored (the sum is accumulated step by step in the kernels, see
+    /// `rollout/cost.rs`).
+    #[allow(clippy::type_complexity)]
+    pub fn rollout_batch_cost<B: InputBatch>(
+        &self,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        cost: &QuadraticCost,
+        threads: Option<usize>,
+        vehicles: Option<&[Vehicle]>,
+    ) -> Result<(Vec<f64>, Vec<f64>, Vec<Result<()>>)> {
+        cost.check(steps, self.mixer.n_rotors())?;
+        let sim = Simulator {
+            config: SimConfig {
+                record: Record::Final,
+                ..self.config
+            },
+            ..self.clone()
+        };
+        let mut last = memory::zeroed(q0.len(), 1)?;
+        let slots = cost::slots(q0.len());
+        let sink = cost::CostSink { cost, out: &slots };
+        let outcomes =
+            sim.batch_with(vehicles, q0, inputs, steps, threads, &mut last, Some(&sink))?;
+        Ok((cost::values(slots), last, outcomes))
+    }
+
     /// Every batch rollout: validation, then the fast kernel or the reference path.
     fn batch<B: InputBatch>(
         &self,
@@ -907,6 +941,22 @@ impl Simulator {
         steps: usize,
         threads: Option<usize>,
         out: &mut [f64],
+    ) -> Result<Vec<Result<()>>> {
+        self.batch_with(vehicles, q0, inputs, steps, threads, out, None)
+    }
+
+    /// [`Simulator::batch`], with a cost accumulated per trajectory into `cost` (then `out` is
+    /// the final states).
+    #[allow(clippy::too_many_arguments)]
+    fn batch_with<B: InputBatch>(
+        &self,
+        vehicles: Option<&[Vehicle]>,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        threads: Option<usize>,
+        out: &mut [f64],
+        cost: Option<&cost::CostSink<'_>>,
     ) -> Result<Vec<Result<()>>> {
         let batch = q0.len();
         if let Some(n) = inputs.len() {
@@ -949,7 +999,8 @@ impl Simulator {
                     Some(v) => task::Fleet::Each(&bodies, v),
                 };
                 let mut outcomes = vec![Ok(()); batch];
-                let job = self.job(q0, steps, fleet, 0);
+                let mut job = self.job(q0, steps, fleet, 0);
+                job.cost = cost;
                 dispatch::rollout(fast, self.config.model, &job, inputs, n, out, &mut outcomes);
                 return Ok(outcomes);
             }
@@ -967,7 +1018,10 @@ impl Simulator {
             };
             let one = |(b, (chunk, x0)): (usize, (&mut [f64], &State))| {
                 let sim = sims.get(b).unwrap_or(self);
-                sim.rollout_into(x0, &inputs.get(b), steps, b, chunk)
+                match cost {
+                    None => sim.rollout_into(x0, &inputs.get(b), steps, b, chunk),
+                    Some(sink) => sim.rollout_cost_into(x0, &inputs.get(b), steps, b, chunk, sink),
+                }
             };
             Ok(if sequential() {
                 out.chunks_mut(per.max(1))

@@ -157,9 +157,11 @@ pub struct Stepper {
 enum Engine {
     /// One trajectory at a time through `models/*.rs`.
     Reference(Slots),
-    /// In lanes, on the fast kernels (`rollout/stepping.rs`), `.1` the kernel.
+    /// In lanes, on the fast kernels (`rollout/stepping.rs`), `.1` the kernel. Boxed: the
+    /// lane vectors need their alignment (64 bytes for AVX-512), which the memory holding a
+    /// `Stepper` need not have (a Python object's, say); a `Box` allocates with it.
     #[cfg(target_arch = "x86_64")]
-    Lanes(LaneStepper, Kernel),
+    Lanes(Box<LaneStepper>, Kernel),
 }
 
 impl Simulator {
@@ -203,7 +205,7 @@ impl Simulator {
                 None => (&body, self.vehicle()),
             };
             let lanes = LaneStepper::new(settings, kernel, q0, &vehicle, fleet.is_some());
-            engine = Engine::Lanes(lanes, kernel);
+            engine = Engine::Lanes(Box::new(lanes), kernel);
         }
         let mut stepper = Stepper {
             config,

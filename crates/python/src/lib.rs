@@ -15,6 +15,7 @@
 //! | `vehicle.rs` | vehicles and vehicle batches in, presets out, layouts, allocation matrix, hover speed |
 //! | `simulator.rs` | `SimConfig`, `Simulator` (rollouts, derivatives) |
 //! | `stepper.rs` | `Stepper` (the stateful batched stepper, behind a mutex) |
+//! | `cost.rs` | `rollout_cost`: a batch rollout that returns a quadratic cost per trajectory |
 //! | `kinematics.rs` | `R`, `W`, `dW/deta`, singularity distance, Coriolis term, Euler angles of a rotation |
 //! | `reference.rs` | references in, their samples out |
 //! | `controller.rs` | gains, `ControllerConfig`, allocation, torque inversions, desired attitude |
@@ -28,6 +29,7 @@
 mod control;
 mod controller;
 mod convert;
+mod cost;
 mod errors;
 mod interrupt;
 mod kinematics;
@@ -54,6 +56,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulator::PySimConfig>()?;
     m.add_class::<simulator::PySimulator>()?;
     m.add_class::<stepper::PyStepper>()?;
+    m.add_function(wrap_pyfunction!(cost::rollout_cost, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::rotation_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::w_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::w_partials, m)?)?;

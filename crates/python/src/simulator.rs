@@ -107,16 +107,16 @@ impl PySimConfig {
 /// A validated vehicle with its settings (see `fastrotor.Simulator` for the public API).
 #[pyclass(frozen, module = "fastrotor._core", name = "Simulator")]
 pub struct PySimulator {
-    inner: Simulator,
+    pub(crate) inner: Simulator,
 }
 
 /// The samples and per-trajectory outcomes of a batch rollout into a fresh buffer.
 type Rollout = CoreResult<(Vec<f64>, Vec<fastrotor_dynamics::Result<()>>)>;
 
 /// Failures of a batch as `(trajectory, exception)` pairs.
-type Failures = Vec<(usize, Py<PyAny>)>;
+pub(crate) type Failures = Vec<(usize, Py<PyAny>)>;
 
-fn failures(py: Python<'_>, outcomes: Vec<fastrotor_dynamics::Result<()>>) -> Failures {
+pub(crate) fn failures(py: Python<'_>, outcomes: Vec<fastrotor_dynamics::Result<()>>) -> Failures {
     outcomes
         .into_iter()
         .enumerate()

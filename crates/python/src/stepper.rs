@@ -30,6 +30,7 @@ pub struct PyStepper {
     batch: usize,
     n_rotors: usize,
     dt: f64,
+    kernel: &'static str,
 }
 
 impl PyStepper {
@@ -38,6 +39,7 @@ impl PyStepper {
             batch: stepper.batch(),
             n_rotors: stepper.n_rotors(),
             dt: stepper.config().dt,
+            kernel: stepper.kernel().name(),
             inner: Mutex::new(stepper),
         }
     }
@@ -94,6 +96,12 @@ impl PyStepper {
     #[getter]
     fn dt(&self) -> f64 {
         self.dt
+    }
+
+    /// The engine: "reference", "avx2" or "avx512" (the lanes of the fast kernels).
+    #[getter]
+    fn kernel(&self) -> &'static str {
+        self.kernel
     }
 
     /// Advances every running trajectory `steps` steps under `u` (B, n_rotors) rad/s, held;

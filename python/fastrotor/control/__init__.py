@@ -49,6 +49,7 @@ from .loop import (
     attitude_torque,
     run_together,
 )
+from .mppi import MPPI
 from .references import Helix, Hover, SampledTrajectory, Step, reference_state
 from .references import References as References
 
@@ -64,6 +65,7 @@ __all__ = [
     "Helix",
     "Hover",
     "Job",
+    "MPPI",
     "Margin",
     "PID",
     "SampledTrajectory",

@@ -216,6 +216,12 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
         }
     }
 
+    /// Rotor `r`'s speed at the first node (the start of the step), as last evaluated.
+    #[inline(always)]
+    pub(super) fn first_node(&self, r: usize) -> L {
+        self.speeds[r]
+    }
+
     /// The drive of each stage through `vehicle`'s mixer, from the speeds last evaluated.
     #[inline(always)]
     pub(super) fn mix(&self, vehicle: &VehicleLanes<L>, drives: &mut [Drive<L>]) {

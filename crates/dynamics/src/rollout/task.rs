@@ -75,6 +75,8 @@ pub(crate) struct Job<'a> {
     pub first: usize,
     /// Polled every [`POLL_STEPS`](crate::cancel::POLL_STEPS) steps.
     pub cancel: &'a crate::Cancel,
+    /// A cost accumulated per trajectory at every sample (`cost.rs`), or none.
+    pub cost: Option<&'a super::cost::CostSink<'a>>,
 }
 
 /// One task: the job's trajectories `first .. first + outcomes.len()` (at most `GROUP * W`),
@@ -131,6 +133,8 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
     let drives = &mut drives[..tab.stages];
     let mut times = [0.0; MAX_STAGES];
     let mut slot = 0;
+    // The chunks' costs so far (with `job.cost`).
+    let mut costs = [L::splat(0.0); GROUP];
     for k in 0..=job.steps {
         if job.cancel.polled_at(k) {
             for c in 0..chunks {
@@ -169,6 +173,14 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
             }
             measure[c] = m;
             eta2[c] = xc[4];
+            if let Some(sink) = job.cost {
+                let q = if k == 0 {
+                    std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[c][l]][i]))
+                } else {
+                    M::q_from_native(&axes, &xc, &trig)
+                };
+                costs[c] = costs[c] + sink.cost.state(k, job.steps, &q);
+            }
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
                 out.write_lanes(&M::q_from_native(&axes, &xc, &trig), alive[c], c * w, slot);
@@ -181,6 +193,9 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
             }
             if !same_drive {
                 speeds.mix(&vehicles[c], drives);
+            }
+            if let Some(sink) = job.cost {
+                costs[c] = costs[c] + sink.cost.input(|r| speeds.first_node(r));
             }
             let vehicle = &vehicles[c];
             // Inlined, as every closure here: a closure left out of line would be compiled
@@ -205,6 +220,16 @@ pub(super) fn task<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
         }
         if !any_alive {
             break;
+        }
+    }
+    if let Some(sink) = job.cost {
+        for c in 0..chunks {
+            let a = costs[c].to_array();
+            for l in 0..w.min(count - c * w) {
+                let local = c * w + l;
+                let ok = out.outcomes[local].is_ok();
+                sink.put(first + local, if ok { a[l] } else { f64::NAN });
+            }
         }
     }
 }

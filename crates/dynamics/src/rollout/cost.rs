@@ -1,0 +1,279 @@
+//! A quadratic tracking cost accumulated inside the rollout, one number per trajectory, the
+//! trajectories not stored: the output sink beside "store every sample" and "final state only"
+//! for sampling model-predictive control (MPPI, issue 13).
+//!
+//! For a rollout of `N` steps with samples `q_0 .. q_N` (canonical, `q_0` the initial state)
+//! and rotor speeds `u_k` at the start of step `k` (the held row `k`; for a sinusoid, its value
+//! at `t_k`),
+//!
+//! ```text
+//! J = sum_{k=0}^{N-1} [ e_k^T Q e_k + (u_k - u_ref)^T R (u_k - u_ref) ] + e_N^T Q_N e_N,
+//! e_k = q_k - r_k,
+//! ```
+//!
+//! `r_k` row `k` of a sampled reference `(N + 1, 12)` or one `(12,)` row for every sample,
+//! `Q`, `Q_N` `(12, 12)`, `R` `(n, n)` (full or diagonal), `u_ref` `(n,)` (the cost is on the
+//! deviation from a nominal input, e.g. hover, not on `u` itself: rotor speeds are hundreds of
+//! rad/s at hover). No `dt` factor. The angle errors are plain differences (no wrapping).
+//!
+//! Both engines accumulate the same sums in the same order, written once over [`Lane`]: the
+//! fast kernels per lane inside the task's step loop (`task.rs`), the reference path from each
+//! trajectory's samples (one trajectory's samples at a time, never the batch's). A trajectory
+//! that fails costs NaN (its outcome holds the error).
+
+// Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
+#![allow(clippy::needless_range_loop)]
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::error::{Error, Result};
+use crate::lanes::Lane;
+
+/// A weight matrix `W` (`n x n`, row-major), applied as `e^T W e`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Weights {
+    n: usize,
+    w: Vec<f64>,
+    /// Every off-diagonal entry is zero: `sum_i W_ii e_i^2`.
+    diagonal: bool,
+}
+
+impl Weights {
+    /// `n x n` row-major `w` (finite), named `name` in errors.
+    pub fn new(name: &str, n: usize, w: Vec<f64>) -> Result<Self> {
+        if w.len() != n * n {
+            return Err(Error::shape(
+                name,
+                format!("({n}, {n})"),
+                format!("{} values", w.len()),
+            ));
+        }
+        if let Some(i) = w.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                format!("{name}[{}, {}]", i / n, i % n),
+                "a finite number",
+                w[i],
+            ));
+        }
+        let diagonal = (0..n * n).all(|i| i / n == i % n || w[i] == 0.0);
+        Ok(Self { n, w, diagonal })
+    }
+
+    /// `diag(d)`.
+    pub fn diagonal(name: &str, d: &[f64]) -> Result<Self> {
+        let n = d.len();
+        let mut w = vec![0.0; n * n];
+        for i in 0..n {
+            w[i * n + i] = d[i];
+        }
+        Self::new(name, n, w)
+    }
+
+    /// `e^T W e` for `e_i = a(i) - b[i]`.
+    #[inline(always)]
+    fn quad<L: Lane>(&self, a: impl Fn(usize) -> L, b: &[f64]) -> L {
+        let n = self.n;
+        let mut acc = L::splat(0.0);
+        if self.diagonal {
+            for i in 0..n {
+                let e = a(i) - L::splat(b[i]);
+                acc = (L::splat(self.w[i * n + i]) * e).mul_add(e, acc);
+            }
+        } else {
+            for i in 0..n {
+                let ei = a(i) - L::splat(b[i]);
+                let mut row = L::splat(0.0);
+                for j in 0..n {
+                    let ej = a(j) - L::splat(b[j]);
+                    row = L::splat(self.w[i * n + j]).mul_add(ej, row);
+                }
+                acc = ei.mul_add(row, acc);
+            }
+        }
+        acc
+    }
+}
+
+/// The cost of the module docs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct QuadraticCost {
+    q: Weights,
+    q_final: Weights,
+    r: Weights,
+    /// `(rows, 12)` row-major, `rows` 1 (shared by every sample) or `N + 1`.
+    reference: Vec<f64>,
+    /// `(n,)`.
+    u_ref: Vec<f64>,
+}
+
+impl QuadraticCost {
+    /// `Q` and `Q_N` (12 x 12), `R` (n x n), the reference (`rows * 12` values, rows 1 or
+    /// `N + 1`, finite) and `u_ref` (`n` finite values).
+    pub fn new(
+        q: Weights,
+        q_final: Weights,
+        r: Weights,
+        reference: Vec<f64>,
+        u_ref: Vec<f64>,
+    ) -> Result<Self> {
+        for (name, w) in [("Q", &q), ("Q_final", &q_final)] {
+            if w.n != 12 {
+                return Err(Error::shape(name, "(12, 12)", format!("({0}, {0})", w.n)));
+            }
+        }
+        if u_ref.len() != r.n {
+            return Err(Error::shape(
+                "u_ref",
+                format!("({},) (as R)", r.n),
+                format!("({},)", u_ref.len()),
+            ));
+        }
+        if reference.is_empty() || !reference.len().is_multiple_of(12) {
+            return Err(Error::shape(
+                "reference",
+                "(12,) or (N + 1, 12)",
+                format!("{} values", reference.len()),
+            ));
+        }
+        for (name, v, w) in [("reference", &reference, 12), ("u_ref", &u_ref, r.n)] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(
+                    format!("{name}[{}, {}]", i / w.max(1), i % w.max(1)),
+                    "a finite number",
+                    v[i],
+                ));
+            }
+        }
+        Ok(Self {
+            q,
+            q_final,
+            r,
+            reference,
+            u_ref,
+        })
+    }
+
+    /// Checks it against a rollout of `steps` steps of a vehicle with `n_rotors` rotors.
+    pub(crate) fn check(&self, steps: usize, n_rotors: usize) -> Result<()> {
+        let rows = self.reference.len() / 12;
+        if rows != 1 && Some(rows) != steps.checked_add(1) {
+            return Err(Error::shape(
+                "reference",
+                format!(
+                    "(12,) or ({}, 12) (steps + 1 samples)",
+                    steps.saturating_add(1)
+                ),
+                format!("({rows}, 12)"),
+            ));
+        }
+        if self.r.n != n_rotors {
+            return Err(Error::shape(
+                "R",
+                format!("({n_rotors}, {n_rotors}) (the vehicle has {n_rotors} rotors)"),
+                format!("({0}, {0})", self.r.n),
+            ));
+        }
+        Ok(())
+    }
+
+    /// `e_k^T Q e_k` of sample `k` of `steps` (`Q_N` at `k = steps`).
+    #[inline(always)]
+    pub(crate) fn state<L: Lane>(&self, k: usize, steps: usize, q: &[L; 12]) -> L {
+        let rows = self.reference.len() / 12;
+        let r = if rows == 1 { 0 } else { k };
+        let w = if k == steps { &self.q_final } else { &self.q };
+        w.quad(
+            #[inline(always)]
+            |i| q[i],
+            &self.reference[r * 12..r * 12 + 12],
+        )
+    }
+
+    /// `(u - u_ref)^T R (u - u_ref)`.
+    #[inline(always)]
+    pub(crate) fn input<L: Lane>(&self, u: impl Fn(usize) -> L) -> L {
+        self.r.quad(u, &self.u_ref)
+    }
+
+    /// The cost of one stored trajectory: `samples` `(steps + 1, 12)`, `u(k, i)` rotor `i`'s
+    /// speed at the start of step `k` (the reference path's sum, in the kernels' order).
+    pub(crate) fn of_samples(
+        &self,
+        samples: &[f64],
+        steps: usize,
+        u: impl Fn(usize, usize) -> f64,
+    ) -> f64 {
+        let mut acc = 0.0;
+        for k in 0..=steps {
+            let q: &[f64; 12] = samples[k * 12..k * 12 + 12].try_into().expect("12 values");
+            acc += self.state(k, steps, q);
+            if k < steps {
+                acc += self.input(|i| u(k, i));
+            }
+        }
+        acc
+    }
+}
+
+/// Where a cost rollout's tasks write: one cost per trajectory (the bits of an `f64`).
+#[derive(Debug)]
+pub(crate) struct CostSink<'a> {
+    pub cost: &'a QuadraticCost,
+    pub out: &'a [AtomicU64],
+}
+
+impl CostSink<'_> {
+    /// Trajectory `b` (index in the job) costs `value`.
+    #[inline]
+    pub(crate) fn put(&self, b: usize, value: f64) {
+        self.out[b].store(value.to_bits(), Ordering::Relaxed);
+    }
+}
+
+/// `batch` zeroed cost slots.
+pub(crate) fn slots(batch: usize) -> Vec<AtomicU64> {
+    (0..batch).map(|_| AtomicU64::new(0)).collect()
+}
+
+/// The slots' values.
+pub(crate) fn values(slots: Vec<AtomicU64>) -> Vec<f64> {
+    slots
+        .into_iter()
+        .map(|a| f64::from_bits(a.into_inner()))
+        .collect()
+}
+
+impl super::Simulator {
+    /// The reference path of a cost rollout for trajectory `b`: its samples (this trajectory's
+    /// only) through [`Simulator::rollout_into`](super::Simulator::rollout_into), summed by
+    /// [`QuadraticCost::of_samples`]; the final state into `last` (12 values).
+    pub(super) fn rollout_cost_into<I: crate::input::RotorInput>(
+        &self,
+        q0: &crate::models::State,
+        input: &I,
+        steps: usize,
+        b: usize,
+        last: &mut [f64],
+        sink: &CostSink<'_>,
+    ) -> Result<()> {
+        let all = super::Simulator {
+            config: super::SimConfig {
+                record: super::Record::All,
+                ..self.config
+            },
+            ..self.clone()
+        };
+        let mut samples = super::memory::zeroed(1, all.samples(steps)?)?;
+        let result = all.rollout_into(q0, input, steps, b, &mut samples);
+        let dt = self.config.dt;
+        let value = match result {
+            Ok(()) => sink
+                .cost
+                .of_samples(&samples, steps, |k, i| input.speed(i, k, k as f64 * dt)),
+            Err(_) => f64::NAN,
+        };
+        sink.put(b, value);
+        last.copy_from_slice(&samples[steps * 12..]);
+        result
+    }
+}
