@@ -199,6 +199,94 @@ def numba_peer():
                     x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
                 to_q(x, out[b, k + 1])
 
+    @njit(inline="always", fastmath=False)
+    def deriv_held(x, u, out):
+        # As `deriv`, under the held speeds u (n,) instead of the sinusoid.
+        phi, th, psi = x[3], x[4], x[5]
+        sf, cf = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(th), math.cos(th)
+        sp, cp = math.sin(psi), math.cos(psi)
+        r00, r01, r02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+        r10, r11, r12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+        r20, r21, r22 = -st, sf * ct, cf * ct
+        v0, v1, v2 = x[6], x[7], x[8]
+        w0, w1, w2 = x[9], x[10], x[11]
+        out[0] = r00 * v0 + r01 * v1 + r02 * v2
+        out[1] = r10 * v0 + r11 * v1 + r12 * v2
+        out[2] = r20 * v0 + r21 * v1 + r22 * v2
+        psid = (sf * w1 + cf * w2) / ct
+        out[3] = w0 + st * psid
+        out[4] = cf * w1 - sf * w2
+        out[5] = psid
+        thrust, mx, my, mz, spin = 0.0, 0.0, 0.0, 0.0, 0.0
+        for i in range(u.shape[0]):
+            uu = u[i] * u[i]
+            thrust += A[0, i] * uu
+            mx += A[1, i] * uu
+            my += A[2, i] * uu
+            mz += A[3, i] * uu
+            spin += SPINS[i] * u[i]
+        out[6] = -(w1 * v2 - w2 * v1) - G * r20
+        out[7] = -(w2 * v0 - w0 * v2) - G * r21
+        out[8] = -(w0 * v1 - w1 * v0) - G * r22 + thrust / MASS
+        mx -= JR * spin * w1
+        my += JR * spin * w0
+        h0 = J[0, 0] * w0 + J[0, 1] * w1 + J[0, 2] * w2
+        h1 = J[1, 0] * w0 + J[1, 1] * w1 + J[1, 2] * w2
+        h2 = J[2, 0] * w0 + J[2, 1] * w1 + J[2, 2] * w2
+        a0 = mx - (w1 * h2 - w2 * h1)
+        a1 = my - (w2 * h0 - w0 * h2)
+        a2 = mz - (w0 * h1 - w1 * h0)
+        out[9] = JINV[0, 0] * a0 + JINV[0, 1] * a1 + JINV[0, 2] * a2
+        out[10] = JINV[1, 0] * a0 + JINV[1, 1] * a1 + JINV[1, 2] * a2
+        out[11] = JINV[2, 0] * a0 + JINV[2, 1] * a1 + JINV[2, 2] * a2
+
+    @njit(inline="always")
+    def rk4_held(x, u, dt, k1, k2, k3, k4, tmp):
+        deriv_held(x, u, k1)
+        for i in range(12):
+            tmp[i] = x[i] + 0.5 * dt * k1[i]
+        deriv_held(tmp, u, k2)
+        for i in range(12):
+            tmp[i] = x[i] + 0.5 * dt * k2[i]
+        deriv_held(tmp, u, k3)
+        for i in range(12):
+            tmp[i] = x[i] + dt * k3[i]
+        deriv_held(tmp, u, k4)
+        for i in range(12):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+    @njit(parallel=True)
+    def rollout_held(x0, u, dt, out):
+        for b in prange(x0.shape[0]):
+            x = x0[b].copy()
+            k1, k2, k3, k4, tmp = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+            to_q(x, out[b, 0])
+            for k in range(u.shape[1]):
+                rk4_held(x, u[b, k], dt, k1, k2, k3, k4, tmp)
+                to_q(x, out[b, k + 1])
+
+    @njit(parallel=True)
+    def rollout_held_cost(x0, u, dt, qd, rd, ref, uref, costs):
+        # The cost of fastrotor.QuadraticCost with diagonal Q, R and a (12,) reference.
+        for b in prange(x0.shape[0]):
+            x = x0[b].copy()
+            k1, k2, k3, k4, tmp, q = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+            acc = 0.0
+            steps = u.shape[1]
+            for k in range(steps + 1):
+                to_q(x, q)
+                for i in range(12):
+                    e = q[i] - ref[i]
+                    acc += qd[i] * e * e
+                if k == steps:
+                    break
+                for i in range(u.shape[2]):
+                    e = u[b, k, i] - uref[i]
+                    acc += rd[i] * e * e
+                rk4_held(x, u[b, k], dt, k1, k2, k3, k4, tmp)
+            costs[b] = acc
+
     def run(x0: np.ndarray, steps: int, threads: int, out: np.ndarray | None = None) -> np.ndarray:
         numba.set_num_threads(threads)
         if out is None:
@@ -206,7 +294,63 @@ def numba_peer():
         rollout(x0, steps, DT, out)
         return out
 
+    def held(x0: np.ndarray, u: np.ndarray, threads: int, out: np.ndarray) -> np.ndarray:
+        numba.set_num_threads(threads)
+        rollout_held(x0, u, DT, out)
+        return out
+
+    def held_cost(x0: np.ndarray, u: np.ndarray, threads: int, qd, rd, ref, uref) -> np.ndarray:
+        numba.set_num_threads(threads)
+        costs = np.empty(x0.shape[0])
+        rollout_held_cost(x0, u, DT, qd, rd, ref, uref, costs)
+        return costs
+
+    run.held = held  # type: ignore[attr-defined]
+    run.held_cost = held_cost  # type: ignore[attr-defined]
     return run
+
+
+def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: int, steps: int, threads: int,
+                              repeats: int) -> None:
+    """Issue 13's rows: B trajectories, ode4 N-E, one held input row per trajectory and step
+    (B, N, 4), the trajectory stored into a reused buffer on both sides; the same with one
+    shared (N, 4) input, with the final state only (the compute-bound rate), and with a
+    diagonal quadratic cost accumulated instead of storing (fastrotor ``cost=``, numba in its
+    prange loop). Checks the two costs agree first."""
+    rng = np.random.default_rng(2)
+    q0 = q0_batch(batch)
+    x0 = native_x0(q0)
+    each = VEH.hover_speed + rng.uniform(-2.0, 2.0, size=(batch, steps, VEH.n_rotors))
+    shared = np.ascontiguousarray(each[0])
+    qd = np.linspace(1.0, 2.0, 12)
+    rd = np.full(VEH.n_rotors, 1e-3)
+    ref = np.zeros(12)
+    uref = np.full(VEH.n_rotors, VEH.hover_speed)
+    cost = fr.QuadraticCost(qd, rd, ref, u_ref=uref)
+    sim = fast("ne")
+    final = fast("ne", record="final")
+    if numba_run is not None:
+        small = slice(0, 64)
+        a = sim.rollout(q0[small], each[small, :50], cost=cost)
+        b = numba_run.held_cost(x0[small], each[small, :50], 1, qd, rd, ref, uref)
+        print(f"  cost agreement fastrotor vs numba (64 x 50 steps): max rel {np.abs(a / b - 1).max():.1e}")
+    buf = np.ones((batch, steps + 1, 12))
+    add("fastrotor per-trajectory input, stored, out reused", "ne", batch, steps, threads,
+        best_of(lambda: sim.rollout(q0, each, threads=threads, out=buf, on_error="nan"), repeats))
+    add("fastrotor shared input, stored, out reused", "ne", batch, steps, threads,
+        best_of(lambda: sim.rollout(q0, shared, threads=threads, out=buf, on_error="nan"), repeats))
+    add("fastrotor shared input, record final", "ne", batch, steps, threads,
+        best_of(lambda: final.rollout(q0, shared, threads=threads, on_error="nan"), repeats))
+    add("fastrotor per-trajectory input, record final", "ne", batch, steps, threads,
+        best_of(lambda: final.rollout(q0, each, threads=threads, on_error="nan"), repeats))
+    add("fastrotor per-trajectory input, cost", "ne", batch, steps, threads,
+        best_of(lambda: sim.rollout(q0, each, threads=threads, cost=cost, on_error="nan"), repeats))
+    if numba_run is not None:
+        add("numba prange per-trajectory input, stored, out reused", "ne", batch, steps, threads,
+            best_of(lambda: numba_run.held(x0, each, threads, buf), repeats))
+        add("numba prange per-trajectory input, cost", "ne", batch, steps, threads,
+            best_of(lambda: numba_run.held_cost(x0, each, threads, qd, rd, ref, uref), repeats))
+    del buf
 
 
 def native_x0(q0: np.ndarray) -> np.ndarray:
@@ -569,6 +713,8 @@ def main() -> None:
         if mj is not None and batch <= 1024:
             n_mj = N if batch <= 64 else 200
             add("mujoco.rollout", "free", batch, n_mj, T, best_of(lambda: mj(batch, n_mj, T), R))
+    print(f"per-trajectory inputs (issue 13), B={batches[-1]}, N={N}, ode4 N-E:")
+    per_trajectory_input_rows(add, numba_run, batches[-1], N, T, R)
     # single 6000-step trajectory from Python
     q1 = q0_batch(1)[0]
     sim = fast("ne")
@@ -630,6 +776,23 @@ def main() -> None:
     he = rate("fastrotor per-trajectory held input, record final", "ne", 8192 if big == 8192 else 64, T)
     if hs and he:
         ratios["per-trajectory held inputs / one held input for the batch (record='final')"] = he / hs
+    # Issue 13's goals: per-trajectory inputs stored >= 4x numba and >= 0.7 of the compute-bound
+    # rate (shared input, final state only); with cost= >= 0.9 of it.
+    pt = rate("fastrotor per-trajectory input, stored, out reused", "ne", big, T)
+    bound = rate("fastrotor shared input, record final", "ne", big, T)
+    pc = rate("fastrotor per-trajectory input, cost", "ne", big, T)
+    npt = rate("numba prange per-trajectory input, stored, out reused", "ne", big, T)
+    npc = rate("numba prange per-trajectory input, cost", "ne", big, T)
+    if pt and bound and pc:
+        ratios[f"per-trajectory input stored / compute-bound (shared input, final), B={big}"] = pt / bound
+        ratios[f"per-trajectory input cost= / compute-bound, B={big}"] = pc / bound
+        sh = rate("fastrotor shared input, stored, out reused", "ne", big, T)
+        if sh:
+            ratios[f"shared input stored / compute-bound, B={big}"] = sh / bound
+    if pt and npt:
+        ratios[f"fastrotor / numba prange, per-trajectory input stored, out reused, B={big}"] = pt / npt
+    if pc and npc:
+        ratios[f"fastrotor / numba prange, per-trajectory input, cost, B={big}"] = pc / npc
     fs = rate("fastrotor single", "ne", 1, 1)
     if rate("numba single", "ne", 1, 1):
         ratios["single 6000 steps: fastrotor / numba"] = fs / rate("numba single", "ne", 1, 1)

@@ -35,7 +35,7 @@ __all__ = ["MPPI"]
 
 
 class MPPI:
-    """``MPPI(sim, horizon, samples, cost, *, sigma=20.0, temperature=1.0, u_min=None,
+    """``MPPI(sim, horizon, samples, cost, *, sigma=10.0, temperature=1.0, u_min=None,
     u_max=None, seed=None, threads=None)`` (see the module docs).
 
     ``sim``: the model the controller predicts with (a :class:`fastrotor.Simulator`; its ``dt``
@@ -58,7 +58,7 @@ class MPPI:
         samples: int,
         cost: QuadraticCost,
         *,
-        sigma: Any = 20.0,
+        sigma: Any = 10.0,
         temperature: float = 1.0,
         u_min: Any = None,
         u_max: Any = None,
