@@ -113,4 +113,9 @@ def test_bad_cost_input_names_the_argument():
     with pytest.raises(ValueError, match="u_ref"):
         fr.QuadraticCost(np.ones(12), np.ones(4), np.zeros(12), u_ref=[1.0, 2.0])
     with pytest.raises(ValueError, match="out"):
-        sim.rollout(np.zeros((2, 12)), u, cost=fr.QuadraticCost(np.ones(12), np.ones(4), np.zeros(12)), out=np.empty((2, N + 1, 12)))
+        sim.rollout(
+            np.zeros((2, 12)),
+            u,
+            cost=fr.QuadraticCost(np.ones(12), np.ones(4), np.zeros(12)),
+            out=np.empty((2, N + 1, 12)),
+        )

@@ -74,6 +74,6 @@ def test_mppi_is_reproducible_with_a_seed_and_checks_input():
     with pytest.raises(ValueError, match="temperature"):
         fr.control.MPPI(sim, 5, 10, cost, temperature=0.0)
     with pytest.raises(TypeError, match="cost"):
-        fr.control.MPPI(sim, 5, 10, "cost")  # type: ignore[arg-type]
+        fr.control.MPPI(sim, 5, 10, "cost")  # type: ignore[arg-type,unused-ignore]
     with pytest.raises(ValueError, match="q"):
         fr.control.MPPI(sim, 5, 10, cost).step(np.zeros(11))

@@ -57,6 +57,7 @@ __all__ = [
     "MarginSearch",
     "MarginResult",
     "search_margin",
+    "rollout_cost",
 ]
 
 __version__: str

@@ -16,6 +16,13 @@ use crate::interrupt::interruptible;
 use crate::simulator::{failures, Failures, PySimulator};
 use crate::vehicle::FleetArgs;
 
+/// What a cost rollout returns in the core: costs, final states, outcomes.
+type CoreCosts =
+    fastrotor_dynamics::Result<(Vec<f64>, Vec<f64>, Vec<fastrotor_dynamics::Result<()>>)>;
+
+/// A cost rollout on a simulator (with or without a cancellation token).
+type CostFn<'a> = dyn Fn(&fastrotor_dynamics::Simulator) -> CoreCosts + Sync + 'a;
+
 /// Costs (B,), final states (B, 12) and failures.
 type CostRollout<'py> = (
     Bound<'py, PyArray1<f64>>,
@@ -79,15 +86,7 @@ pub fn rollout_cost<'py>(
     let fleet = vehicles.map(|v| v.build()).transpose()?;
     let inner = &sim.inner;
     let n = inner.mixer().n_rotors();
-    let run = |steps: usize,
-               go: &(dyn Fn(
-        &fastrotor_dynamics::Simulator,
-    ) -> fastrotor_dynamics::Result<(
-        Vec<f64>,
-        Vec<f64>,
-        Vec<fastrotor_dynamics::Result<()>>,
-    )> + Sync)|
-     -> PyResult<CostRollout<'py>> {
+    let run = |steps: usize, go: &CostFn<'_>| -> PyResult<CostRollout<'py>> {
         let (costs, last, outcomes) =
             interruptible(py, batch.saturating_mul(steps), |cancel| match cancel {
                 None => go(inner),

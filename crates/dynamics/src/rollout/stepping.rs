@@ -72,7 +72,7 @@ struct Chunk<L: Lane> {
 #[derive(Clone, Debug)]
 struct Lanes<L: Lane> {
     chunks: Vec<Chunk<L>>,
-    shared: VehicleLanes<L>,
+    shared: Box<VehicleLanes<L>>,
 }
 
 #[derive(Clone, Debug)]
@@ -160,7 +160,7 @@ impl LaneStepper {
             };
             Lanes {
                 chunks: (0..batch.div_ceil(L::W)).map(chunk).collect(),
-                shared: VehicleLanes::new(|_| vehicle(0)),
+                shared: Box::new(VehicleLanes::new(|_| vehicle(0))),
             }
         }
         let isa = match kernel {
