@@ -58,6 +58,7 @@ __all__ = [
     "MarginSearch",
     "MarginResult",
     "search_margin",
+    "rollout_cost",
 ]
 
 __version__: str
@@ -399,12 +400,32 @@ class Stepper:
     def n_rotors(self) -> int: ...
     @property
     def dt(self) -> float: ...
+    @property
+    def kernel(self) -> str: ...
     def step(self, u: _F, steps: int = 1, out: _F | None = None) -> None: ...
     def reset(self, mask: npt.NDArray[np.bool_], q0: _F) -> None: ...
     def set_vehicles(self, mask: npt.NDArray[np.bool_], vehicles: _VehicleBatchLike) -> None: ...
     def read_q(self, out: _F | None = None) -> _F: ...
     def read_time(self, out: _F | None = None) -> _F: ...
     def read_status(self) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]: ...
+
+# -- cost rollouts (cost.rs) ----------------------------------------------------------------------
+
+def rollout_cost(
+    sim: Simulator,
+    q0: _F,
+    q: _F,
+    q_final: _F,
+    r: _F,
+    reference: _F,
+    u_ref: _F,
+    u_held: _F | None = None,
+    u_shared: _F | None = None,
+    u_sine: list[_F] | None = None,
+    steps: int | None = None,
+    threads: int | None = None,
+    vehicles: _VehicleBatchLike | None = None,
+) -> tuple[_F, _F, _Failures]: ...
 
 # -- kinematics (kinematics.rs) -----------------------------------------------------------------
 

@@ -559,6 +559,24 @@ impl Lane for Dual64 {
             self
         }
     }
+    /// `sqrt(x)` with its derivative `x' / (2 sqrt(x))` (value: correctly rounded, as `f64`).
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        let r = self.re.sqrt();
+        Dual64::new(r, self.eps / (2.0 * r))
+    }
+    /// `lo`, `self` or `hi` by the value parts, as `f64::clamp`: the derivative is the chosen
+    /// one's (zero slope outside `[lo, hi]` for constant bounds).
+    #[inline(always)]
+    fn clamp(self, lo: Self, hi: Self) -> Self {
+        if self.re < lo.re {
+            lo
+        } else if self.re > hi.re {
+            hi
+        } else {
+            self
+        }
+    }
     #[inline(always)]
     fn lt(self, o: Self) -> u32 {
         u32::from(self.re < o.re)

@@ -51,6 +51,7 @@
 //! fresh pages, which for a large batch costs as much as the integration.
 
 // The fast kernels, by concern.
+mod cost;
 mod dispatch;
 mod failure;
 mod flop_count;
@@ -62,8 +63,11 @@ mod lane_quat;
 mod memory;
 mod schedule;
 mod sine_lanes;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod stepping;
 mod task;
 
+pub use cost::{QuadraticCost, Weights};
 #[doc(hidden)]
 pub use flop_count::{flop_counts, ModelFlops, OpCounts};
 
@@ -386,6 +390,7 @@ impl Simulator {
             first,
             cancel: &self.cancel,
             effects,
+            cost: None,
         }
     }
 
@@ -710,6 +715,7 @@ impl Simulator {
                     trajectory,
                     out,
                     speeds,
+                    None,
                 )?
                 .try_into()
                 .expect("one trajectory, one outcome");
@@ -941,15 +947,52 @@ impl Simulator {
         out: &mut [f64],
         speeds: Option<&mut [f64]>,
     ) -> Result<Vec<Result<()>>> {
-        // A single trajectory has nothing to share out: it runs here, whatever `threads` says
-        // (handing it to a pool and waiting costs about 0.1 ms).
-        let threads = match threads {
-            Some(n) if q0.len() <= 1 && (1..=MAX_THREADS).contains(&n) => None,
-            t => t,
-        };
-        in_pool(threads, || {
-            self.engine(vehicles, q0, inputs, steps, extras, 0, out, speeds)
+        in_pool(local_threads(threads, q0.len()), || {
+            self.engine(vehicles, q0, inputs, steps, extras, 0, out, speeds, None)
         })?
+    }
+
+    /// Integrates `q0.len()` trajectories as [`Simulator::rollout_batch`] (or, with
+    /// `vehicles`, [`Simulator::rollout_batch_vehicles`]) and returns the [`QuadraticCost`] of
+    /// each (NaN for a failed one), its final state (`(batch, 12)`) and its outcome; no
+    /// trajectory is stored (the sum is accumulated step by step in the kernels, see
+    /// `rollout/cost.rs`).
+    #[allow(clippy::type_complexity)]
+    pub fn rollout_batch_cost<B: InputBatch>(
+        &self,
+        q0: &[State],
+        inputs: &B,
+        steps: usize,
+        cost: &QuadraticCost,
+        threads: Option<usize>,
+        vehicles: Option<&[Vehicle]>,
+    ) -> Result<(Vec<f64>, Vec<f64>, Vec<Result<()>>)> {
+        cost.check(steps, self.mixer.n_rotors())?;
+        let sim = Simulator {
+            config: SimConfig {
+                record: Record::Final,
+                ..self.config
+            },
+            ..self.clone()
+        };
+        let mut last = memory::zeroed(q0.len(), 1)?;
+        let slots = cost::slots(q0.len());
+        let sink = cost::CostSink { cost, out: &slots };
+        let extras = BatchExtras::default();
+        let outcomes = in_pool(local_threads(threads, q0.len()), || {
+            sim.engine(
+                vehicles,
+                q0,
+                inputs,
+                steps,
+                &extras,
+                0,
+                &mut last,
+                None,
+                Some(&sink),
+            )
+        })??;
+        Ok((cost::values(slots), last, outcomes))
     }
 
     /// Every batch rollout without effects: [`Simulator::rollout_batch_with_into`].
@@ -979,6 +1022,7 @@ impl Simulator {
         first: usize,
         out: &mut [f64],
         speeds: Option<&mut [f64]>,
+        cost: Option<&cost::CostSink<'_>>,
     ) -> Result<Vec<Result<()>>> {
         let batch = q0.len();
         if let Some(n) = inputs.len() {
@@ -1022,6 +1066,13 @@ impl Simulator {
             (Vec::new(), None)
         };
         let fast = self.kernel();
+        if cost.is_some() && effects && fast == Kernel::Reference {
+            return Err(Error::invalid(
+                "cost",
+                "a fast kernel with motors, drag or wind (the reference path keeps no cost with them)",
+                "kernel 'reference'",
+            ));
+        }
         if fast != Kernel::Reference {
             let fleet = match vehicles {
                 None => task::Fleet::Shared(&self.body, &self.vehicle),
@@ -1032,7 +1083,8 @@ impl Simulator {
                 u0: &u0,
             };
             let mut outcomes = vec![Ok(()); batch];
-            let job = self.job(q0, steps, fleet, first, effects.then_some(&fx));
+            let mut job = self.job(q0, steps, fleet, first, effects.then_some(&fx));
+            job.cost = cost;
             let speeds = speeds.unwrap_or_default();
             dispatch::rollout(
                 fast,
@@ -1066,7 +1118,11 @@ impl Simulator {
         let one = |(b, ((chunk, x0), s)): Slot<'_, '_>| {
             let sim = sims.get(b).unwrap_or(self);
             if !effects {
-                return sim.reference_into(x0, &inputs.get(b), steps, first + b, chunk);
+                return match cost {
+                    None => sim.reference_into(x0, &inputs.get(b), steps, first + b, chunk),
+                    // Cost rollouts start at trajectory 0 (`first` = 0): `b` is the sink's slot.
+                    Some(sink) => sim.rollout_cost_into(x0, &inputs.get(b), steps, b, chunk, sink),
+                };
             }
             let wind = match extras.winds.len() {
                 0 => Wind::Calm,
@@ -1246,6 +1302,16 @@ fn no_motor(name: &str) -> Error {
 pub const MAX_THREADS: usize = 1024;
 
 /// Runs `work` on rayon's global pool (`None`, or `n` its size) or on a pool of `n` threads.
+/// `threads` for a batch of `batch`, except that a single trajectory has nothing to share out:
+/// it runs on the calling thread, whatever `threads` says (handing it to a pool and waiting costs
+/// about 0.1 ms).
+fn local_threads(threads: Option<usize>, batch: usize) -> Option<usize> {
+    match threads {
+        Some(n) if batch <= 1 && (1..=MAX_THREADS).contains(&n) => None,
+        t => t,
+    }
+}
+
 pub(crate) fn in_pool<T: Send>(
     threads: Option<usize>,
     work: impl FnOnce() -> T + Send,

@@ -16,6 +16,7 @@
 //! | `simulator.rs` | `SimConfig`, `Simulator` (rollouts, derivatives) |
 //! | `stepper.rs` | `Stepper` (the stateful batched stepper, behind a mutex) |
 //! | `jacobian.rs` | exact Jacobians (`linearize`: continuous dynamics or one step), trim (`trim`) |
+//! | `cost.rs` | `rollout_cost`: a batch rollout that returns a quadratic cost per trajectory |
 //! | `kinematics.rs` | `R`, `W`, `dW/deta`, singularity distance, Coriolis term, Euler angles of a rotation |
 //! | `reference.rs` | references in, their samples out |
 //! | `controller.rs` | gains, `ControllerConfig`, allocation, torque inversions, desired attitude |
@@ -29,6 +30,7 @@
 mod control;
 mod controller;
 mod convert;
+mod cost;
 mod errors;
 mod interrupt;
 mod jacobian;
@@ -58,6 +60,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<stepper::PyStepper>()?;
     m.add_function(wrap_pyfunction!(jacobian::linearize, m)?)?;
     m.add_function(wrap_pyfunction!(jacobian::trim, m)?)?;
+    m.add_function(wrap_pyfunction!(cost::rollout_cost, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::rotation_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::w_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(kinematics::w_partials, m)?)?;

@@ -50,6 +50,7 @@ from .loop import (
     run_together,
 )
 from .lqr import LQR, lqr
+from .mppi import MPPI
 from .references import Helix, Hover, SampledTrajectory, Step, reference_state
 from .references import References as References
 
@@ -66,6 +67,7 @@ __all__ = [
     "Helix",
     "Hover",
     "Job",
+    "MPPI",
     "Margin",
     "PID",
     "SampledTrajectory",

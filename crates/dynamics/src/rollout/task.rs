@@ -79,6 +79,8 @@ pub(crate) struct Job<'a> {
     pub cancel: &'a crate::Cancel,
     /// Motors, drag and wind (`None`: the paper's models, on the kernels without them).
     pub effects: Option<&'a EffectsJob<'a>>,
+    /// A cost accumulated per trajectory at every sample (`cost.rs`), or none.
+    pub cost: Option<&'a super::cost::CostSink<'a>>,
 }
 
 /// The effects of docs/design.md section 7 in a job (`None` in [`Job::effects`]: the paper's
@@ -218,6 +220,8 @@ pub(super) fn task<
     let drives = &mut drives[..tab.stages];
     let mut times = [0.0; MAX_STAGES];
     let mut slot = 0;
+    // The chunks' costs so far (with `job.cost`).
+    let mut costs = [L::splat(0.0); GROUP];
     for k in 0..=job.steps {
         if job.cancel.polled_at(k) {
             for c in 0..chunks {
@@ -268,6 +272,14 @@ pub(super) fn task<
             }
             measure[c] = m;
             eta2[c] = xc[4];
+            if let Some(sink) = job.cost {
+                let q = if k == 0 {
+                    std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[c][l]][i]))
+                } else {
+                    M::q_from_native(&axes, &native, &trig)
+                };
+                costs[c] = costs[c] + sink.cost.state(k, job.steps, &q);
+            }
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
                 out.write_lanes(
@@ -286,6 +298,9 @@ pub(super) fn task<
             }
             if !same_drive && !motor {
                 speeds.mix(&vehicles[c], drives);
+            }
+            if let Some(sink) = job.cost {
+                costs[c] = costs[c] + sink.cost.input(|r| speeds.command(0, r));
             }
             if FX && !same_wind {
                 winds[c].at(&wind_nodes, k, times, &mut wind);
@@ -353,6 +368,16 @@ pub(super) fn task<
         }
         if !any_alive {
             break;
+        }
+    }
+    if let Some(sink) = job.cost {
+        for c in 0..chunks {
+            let a = costs[c].to_array();
+            for l in 0..w.min(count - c * w) {
+                let local = c * w + l;
+                let ok = out.outcomes[local].is_ok();
+                sink.put(first + local, if ok { a[l] } else { f64::NAN });
+            }
         }
     }
 }
