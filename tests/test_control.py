@@ -296,6 +296,51 @@ def test_mujoco_side_by_side_equals_one_by_one():
         fc.run_together(jobs[0], steps=10)
 
 
+def test_mujoco_side_by_side_carries_the_motor():
+    """With a first-order motor the batch steps every copy's motor state (MujocoPlantBatch) as
+    the single plant does, starting, like the Rust plant, from the hover speeds; both plants
+    then fly the same closed loop to integration error (rotor-acceleration torque on the N-E
+    plant), and the motor is felt (the run differs from the ideal actuators')."""
+    pytest.importorskip("mujoco")
+    veh = VEH.replace(motor=fr.Motor(time_constant=0.03))
+    q0 = on_reference()
+    loop = fc.ClosedLoop(veh, plant="mujoco", compensation="rel")
+    jobs = [fc.Job(loop, q0, HELIX, GAINS), fc.Job(loop, q0, HELIX, GAINS.scaled(attitude=3.0))]
+    together = fc.run_together(jobs, steps=2000, record_every=5)
+    for j, r in zip(jobs, together):
+        one = loop.run(j.q0, j.reference, j.gains, steps=2000, record_every=5)
+        np.testing.assert_allclose(r.q, one.q, rtol=0, atol=1e-12)
+        assert r.extra["max_rotor_speed_deviation"] == pytest.approx(one.extra["max_rotor_speed_deviation"], abs=1e-12)
+        ne = fc.ClosedLoop(veh, compensation="rel", rotor_acceleration=True).run(
+            j.q0, j.reference, j.gains, steps=2000, record_every=5
+        )
+        assert np.max(np.abs(r.q[:, 3:6] - ne.q[:, 3:6])) < 2e-4
+    ideal = fc.ClosedLoop(VEH, plant="mujoco", compensation="rel").run(q0, HELIX, GAINS, steps=2000, record_every=5)
+    assert np.max(np.abs(ideal.q[:, 3:6] - together[0].q[:, 3:6])) > 1e-3
+
+
+def test_motor_lead():
+    """The lead on the command (ClosedLoop(motor_lead=)): named errors without a motor or with a
+    bad time constant; with a 70 ms motor it makes the commands lead the allocated speeds (the
+    commanded speeds move more than without it) and the loop still tracks the helix."""
+    with pytest.raises(ValueError, match="motor_lead"):
+        fc.ClosedLoop(VEH, motor_lead=0.01)
+    slow = VEH.replace(motor=fr.Motor(time_constant=0.07))
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError, match="motor_lead"):
+            fc.ClosedLoop(slow, motor_lead=bad)
+    with pytest.raises(TypeError, match="motor_lead"):
+        fc.ClosedLoop(slow, motor_lead="fast")
+    q0 = on_reference()
+    plain = fc.ClosedLoop(slow, compensation="rel", rotor_acceleration=True)
+    lead = plain.replace(motor_lead=0.01)
+    assert lead.motor_lead == 0.01 and plain.motor_lead is None
+    a = plain.run(q0, HELIX, GAINS, duration=8.0)
+    b = lead.run(q0, HELIX, GAINS, duration=8.0)
+    assert a.stable and b.stable and b.position_rmse < 0.05
+    assert np.std(np.diff(b.u, axis=0)) > 2.0 * np.std(np.diff(a.u, axis=0))
+
+
 # ------------------------------------------------------------- the attitude loop alone
 
 

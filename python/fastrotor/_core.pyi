@@ -396,6 +396,7 @@ class ControllerConfig:
         gyroscopic: bool,
         anti_windup: bool,
         attitude_hold: tuple[float, float, float] | None = None,
+        motor_lead: float | None = None,
     ) -> ControllerConfig: ...
     @property
     def compensation(self) -> str: ...
@@ -403,6 +404,8 @@ class ControllerConfig:
     def speed_limits(self) -> tuple[float, float]: ...
     @property
     def attitude_hold(self) -> list[float] | None: ...
+    @property
+    def motor_lead(self) -> float | None: ...
 
 def allocate(
     vehicle: _VehicleLike, speed_limits: tuple[float, float] | None, thrust: _F, torque: _F

@@ -473,28 +473,35 @@ class MujocoPlant:
             d.ctrl[:] = self._ctrl(u)
             mujoco.mj_step(m, d, nstep=self.substeps)
             return
-        motor = self._par.motor
-        h = self.timestep
-        s, b = self._par.spins, self._par.k_drag
         for _ in range(self.substeps):
-            if motor.is_ideal:
+            if self.motor_speed is None:
                 mean, mean_sq = u, u * u
             else:
-                assert self.motor_speed is not None
-                # u_m(t) = c + d0 exp(-t / tau) over the step: its exact means.
-                c = np.clip(u, motor.speed_min, motor.speed_max)
-                tau = motor.time_constant
-                e = math.exp(-h / tau)
-                d0 = self.motor_speed - c
-                f1 = tau * (1.0 - e) / h
-                f2 = tau * (1.0 - e * e) / (2.0 * h)
-                mean = c + d0 * f1
-                mean_sq = c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2
-                self.motor_speed = c + d0 * e
-            d.ctrl[:] = np.concatenate([mean_sq, s * b * mean_sq, s * mean, s * mean])
+                mean, mean_sq, self.motor_speed = self._motor_step(self.motor_speed, u)
+            d.ctrl[:] = self._ctrl_of_means(mean, mean_sq)
             if not self._par.drag.is_zero:
                 self._apply_drag(mean)
             mujoco.mj_step(m, d)
+
+    def _motor_step(self, speed: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One MuJoCo step ``h`` of the first-order motor from the motor states ``speed`` (..., n)
+        under the held commands ``u`` (..., n): ``u_m(t) = c + d0 exp(-t / tau)``,
+        ``c = clamp(u, u_min, u_max)``, ``d0 = speed - c``; returns the exact step means of
+        ``u_m`` and ``u_m^2`` and the motor states at the step's end."""
+        motor, h = self._par.motor, self.timestep
+        c = np.clip(u, motor.speed_min, motor.speed_max)
+        tau = motor.time_constant
+        e = math.exp(-h / tau)
+        d0 = speed - c
+        f1 = tau * (1.0 - e) / h
+        f2 = tau * (1.0 - e * e) / (2.0 * h)
+        return c + d0 * f1, c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2, c + d0 * e
+
+    def _ctrl_of_means(self, mean: np.ndarray, mean_sq: np.ndarray) -> np.ndarray:
+        """Controls (..., 4 n) for a step whose rotor speeds have the means ``mean`` and
+        ``mean_sq`` (of ``u``, ``u^2``; ..., n): ``[u^2, s b u^2, s u, s u]`` with the means."""
+        s, b = self._par.spins, self._par.k_drag
+        return np.concatenate([mean_sq, s * b * mean_sq, s * mean, s * mean], axis=-1)
 
     def _apply_drag(self, speeds: np.ndarray) -> None:
         """Drag of docs/design.md section 7 on the frame body (``qfrc_applied``), from the
@@ -690,7 +697,9 @@ class MujocoPlantBatch:
     over the batch, which is what makes a batch cheaper than ``size`` separate plants; each
     copy's angles are continuous since its reset, as in :class:`MujocoPlant`.
     ``max_rotor_speed_deviation`` (size,) is each copy's worst relative rotor-speed deviation
-    since the reset.
+    since the reset. With a first-order motor or drag every copy carries them as
+    :meth:`MujocoPlant.step` does (the motor states ``motor_speed`` (size, n_rotors), stepped
+    for the whole batch at once).
     """
 
     def __init__(self, plant: MujocoPlant, size: int) -> None:
@@ -704,6 +713,8 @@ class MujocoPlantBatch:
         self._eta_prev: np.ndarray | None = None
         self._q: np.ndarray | None = None
         self.max_rotor_speed_deviation = np.zeros(size)
+        #: The motor states ``u_m`` (size, n_rotors), rad/s (with a first-order motor; else None).
+        self.motor_speed: np.ndarray | None = None
 
     def reset(self, q0: Any, u0: Any) -> np.ndarray:
         """Set copy ``i`` to ``q0[i]`` (size, 12) with rotors at ``u0[i]`` (size, n_rotors);
@@ -716,11 +727,15 @@ class MujocoPlantBatch:
         if u0.shape != (self.size, pl.n_rotors):
             raise _invalid_shape("u0", f"({self.size}, {pl.n_rotors})", u0.shape)
         eta = np.empty((self.size, 3))
+        motor = np.empty((self.size, pl.n_rotors))
         for i, d in enumerate(self.data):
             pl.data = d
             pl.reset(q0[i], u0[i])
             eta[i] = pl._eta_prev
+            if pl.motor_speed is not None:
+                motor[i] = pl.motor_speed
         pl.data = self.data[0]
+        self.motor_speed = None if pl._par.motor.is_ideal else motor
         self._eta_prev = eta
         self.max_rotor_speed_deviation = np.zeros(self.size)
         self._q = self._states()
@@ -767,24 +782,47 @@ class MujocoPlantBatch:
         if u.shape != (self.size, pl.n_rotors):
             raise _invalid_shape("u", f"({self.size}, {pl.n_rotors})", u.shape)
         ua = pl._check_u("u", u[idx], (idx.size, pl.n_rotors))
-        ctrl = pl._ctrl(ua)
         m, nsub, dof = pl.model, pl.substeps, pl._hinge_dof
-        speed = np.empty_like(ua)
-        bad = np.zeros(idx.size, bool)
         bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-        for k, i in enumerate(idx):
-            d = self.data[i]
-            d.ctrl[:] = ctrl[k]
-            mujoco.mj_step(m, d, nstep=nsub)
-            speed[k] = d.qvel[dof]
-            bad[k] = d.warning[bad_qacc].number > 0
-        speed *= pl._par.spins
-        dev = np.max(np.abs(speed - ua) / np.maximum(ua, _SPEED_FLOOR), axis=1)
+        if pl._effects:
+            target = self._advance_effects(idx, ua)
+        else:
+            target = ua
+            ctrl = pl._ctrl(ua)
+            for k, i in enumerate(idx):
+                self.data[i].ctrl[:] = ctrl[k]
+                mujoco.mj_step(m, self.data[i], nstep=nsub)
+        speed = np.stack([self.data[i].qvel[dof] for i in idx]) * pl._par.spins
+        bad = np.array([self.data[i].warning[bad_qacc].number > 0 for i in idx], bool)
+        dev = np.max(np.abs(speed - target) / np.maximum(target, _SPEED_FLOOR), axis=1)
         self.max_rotor_speed_deviation[idx] = np.maximum(self.max_rotor_speed_deviation[idx], dev)
         q = self._states(idx)
         q[bad] = np.nan
         self._q[idx] = q
         return self._q.copy()
+
+
+    def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`MujocoPlant._advance` for copies ``idx`` under commands ``u`` (len(idx), n):
+        the motor states of the copies stepped together per MuJoCo step, then each copy's
+        drag and step. Returns what the hinges track at the end (motor states, or ``u``)."""
+        pl = self.plant
+        m = pl.model
+        for _ in range(pl.substeps):
+            if self.motor_speed is None:
+                mean, mean_sq = u, u * u
+            else:
+                mean, mean_sq, self.motor_speed[idx] = pl._motor_step(self.motor_speed[idx], u)
+            ctrl = pl._ctrl_of_means(mean, mean_sq)
+            for k, i in enumerate(idx):
+                d = self.data[i]
+                d.ctrl[:] = ctrl[k]
+                if not pl._par.drag.is_zero:
+                    pl.data = d
+                    pl._apply_drag(mean[k])
+                mujoco.mj_step(m, d)
+        pl.data = self.data[0]
+        return u if self.motor_speed is None else self.motor_speed[idx]
 
 
 def _rotation_of_quaternion(quat: np.ndarray) -> np.ndarray:

@@ -76,9 +76,11 @@ pub struct PyControllerConfig {
 impl PyControllerConfig {
     /// `speed_limits` `(u_min, u_max)` rad/s, default `(0, 2 u_hover)` of `vehicle`;
     /// `attitude_hold` `(eta1, eta2, eta3)` rad: the attitude loop alone, holding it (the core's
-    /// `ControllerConfig::attitude_hold`; checked when the closed loop is built).
+    /// `ControllerConfig::attitude_hold`; checked when the closed loop is built); `motor_lead`
+    /// s: the lead on the command for the vehicle's first-order motor (the core's
+    /// `ControllerConfig::motor_lead`; checked against the vehicle when the closed loop is built).
     #[new]
-    #[pyo3(signature = (vehicle, *, compensation, speed_limits, max_tilt, gyroscopic, anti_windup, attitude_hold=None))]
+    #[pyo3(signature = (vehicle, *, compensation, speed_limits, max_tilt, gyroscopic, anti_windup, attitude_hold=None, motor_lead=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         vehicle: VehicleArgs<'_>,
@@ -88,6 +90,7 @@ impl PyControllerConfig {
         gyroscopic: bool,
         anti_windup: bool,
         attitude_hold: Option<[f64; 3]>,
+        motor_lead: Option<f64>,
     ) -> PyResult<Self> {
         let build = || -> CoreResult<ControllerConfig> {
             let v = vehicle.build()?;
@@ -98,6 +101,7 @@ impl PyControllerConfig {
                 gyroscopic,
                 anti_windup,
                 attitude_hold: attitude_hold.map(Vector3::from),
+                motor_lead,
             })
         };
         Ok(Self { inner: build()? })
@@ -119,6 +123,12 @@ impl PyControllerConfig {
     #[getter]
     fn attitude_hold(&self) -> Option<[f64; 3]> {
         self.inner.attitude_hold.map(|e| [e.x, e.y, e.z])
+    }
+
+    /// The motor lead's time constant (s), or `None` (the allocated speeds are the command).
+    #[getter]
+    fn motor_lead(&self) -> Option<f64> {
+        self.inner.motor_lead
     }
 }
 

@@ -192,6 +192,12 @@ class ClosedLoop:
         position error. With r-E-L on a Rust plant and the control period going to zero the loop
         is exactly ``eta_ddot = Kp e + Ki int(e) + Kd e_dot`` at every attitude, stable iff
         ``ki < kp kd`` per axis (Routh-Hurwitz).
+    motor_lead : ``None`` (default) or a time constant ``tau_l`` s > 0, for a vehicle with a
+        first-order motor: the lead on the command. The controller runs the motor model on its
+        own commands and commands ``c = u_hat + K (u_des - u_hat)``, ``K = (1 - exp(-T / tau_l))
+        / (1 - exp(-T / tau_m))``, so that at the samples the motor follows the allocated speeds
+        ``u_des`` with time constant ``tau_l`` instead of ``tau_m`` (the lead-lag
+        ``(1 + tau_m s) / (1 + tau_l s)``); clipped commands count as saturated rotors.
     """
 
     def __init__(
@@ -213,6 +219,7 @@ class ClosedLoop:
         transient: float = 5.0,
         criterion: Criterion | None = None,
         attitude_hold: Any = None,
+        motor_lead: float | None = None,
     ) -> None:
         if not isinstance(vehicle, Vehicle):
             raise TypeError(f"vehicle must be a fastrotor.Vehicle, got {type(vehicle).__name__}")
@@ -250,7 +257,9 @@ class ClosedLoop:
             gyroscopic=self.gyroscopic_compensation,
             anti_windup=self.anti_windup,
             attitude_hold=None if self.attitude_hold is None else tuple(self.attitude_hold.tolist()),
+            motor_lead=None if motor_lead is None else _checks.real("motor_lead", motor_lead),
         )
+        self.motor_lead: float | None = self._controller.motor_lead
         self.compensation: str = self._controller.compensation
         self.speed_limits: tuple[float, float] = self._controller.speed_limits
         config = self._config(_checks.string("scheme", scheme), _checks.string("sequence", sequence), criterion)
@@ -307,6 +316,7 @@ class ClosedLoop:
             transient=self.transient,
             criterion=self.criterion,
             attitude_hold=self.attitude_hold,
+            motor_lead=self.motor_lead,
         )
         kw.update(changes)
         return ClosedLoop(self.vehicle, **kw)
@@ -489,7 +499,7 @@ class ClosedLoop:
         sess = self.session(q0, ref, gains, steps=steps, record_every=record_every, criterion=crit)
         periods = steps // self.control_every
         u = sess.update(q0)
-        q = plant.reset(q0, u)
+        q = plant.reset(q0, self._plant_start(u))
         bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         for _ in range(periods):
             if sess.stopped:
@@ -505,6 +515,16 @@ class ClosedLoop:
                 break
             u = sess.update(q)
         return sess.result(extra={"max_rotor_speed_deviation": float(plant.max_rotor_speed_deviation)})
+
+
+    def _plant_start(self, first: np.ndarray) -> np.ndarray:
+        """The rotor speeds a MuJoCo run starts from, as the Rust plants do: the first command
+        (ideal actuators), or with a first-order motor the controller's start, the hover speeds
+        (``allocate(m g, 0)``), from which the motor then follows the first command."""
+        if self.vehicle.motor.is_ideal:
+            return first
+        weight = self.vehicle.mass * self.vehicle.gravity
+        return allocate(self.vehicle, weight, np.zeros(3), speed_limits=self.speed_limits)[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -597,7 +617,7 @@ def _run_mujoco_together(
     ]
     q0 = np.stack([j.q0 for j in jobs])
     u = np.stack([s.update(q0[i]) for i, s in enumerate(sessions)])
-    batch.reset(q0, u)
+    batch.reset(q0, np.stack([j.loop._plant_start(u[i]) for i, j in enumerate(jobs)]))
     for _ in range(steps // loop.control_every):
         active = np.array([not s.stopped for s in sessions])
         if not active.any():

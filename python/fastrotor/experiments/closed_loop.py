@@ -4,7 +4,10 @@ written by :mod:`.report` and :mod:`.figures`).
 Helix tracking (:data:`~.scenario.CONTROL_SCENARIO`) on the ``paper`` vehicle from the reference
 state with a 0.05 rad attitude offset, nominal triple-pole gains (outer 1 rad/s, inner 10 rad/s,
 yaw 1.5 rad/s), 1 ms plant step, 500 Hz control, for each plant (``"ne"``: Newton-Euler in Rust;
-``"mujoco"``: the multibody plant) and compensation (``el``, ``rel``, ``none``):
+``"mujoco"``: the multibody plant) and compensation (``el``, ``rel``, ``none``). Both plants fly
+the same actuator (:data:`SCENARIO_MOTOR`: first-order motors, and the N-E plant's
+rotor-acceleration torque on, which MuJoCo's rotor hinges always have), so that the plants differ
+only in how they integrate the rigid-body dynamics (issues 10 and 11):
 
 - ``tracking_rmse[plant][comp]``: position RMSE (m) at the nominal gains after the transient;
 - ``margins[plant][comp]``: the largest stable scale of all attitude gains together;
@@ -16,8 +19,12 @@ yaw 1.5 rad/s), 1 ms plant step, 500 Hz control, for each plant (``"ne"``: Newto
   our margins there (:func:`fig3_levels`) and which compensation is stable at each;
 - ``margin_vs_tilt[plant][comp]``: the margins over a family of helices demanding tilts from
   0.05 to 0.8 rad, yaw held and tangent (:mod:`.tilt_study`), with ``margin_vs_tilt_settings``;
-- ``continuous_limit`` (N-E): the attitude loop alone, level and tilted, Ki-alone margins of
-  E-L and r-E-L as the control period goes to the step (:func:`.tilt_study.continuous_limit`);
+- ``continuous_limit`` (N-E, ideal actuators: the exactness of the inversion is a property of
+  the rigid-body loop): the attitude loop alone, level and tilted, Ki-alone margins of E-L and
+  r-E-L as the control period goes to the step (:func:`.tilt_study.continuous_limit`);
+- ``actuator_margins``: the all-gain margins of r-E-L on the nominal helix with ideal actuators,
+  MuJoCo's servo, first-order motors of 20, 40, 70 ms and the controller's motor lead
+  (:mod:`.actuator_margins`);
 - full runs only: ``margins_without_saturation_criterion`` (N-E, the attitude bound alone).
 """
 
@@ -46,9 +53,17 @@ from ..control import (
     run_together,
 )
 from ..control.loop import _finite_or_none, _scale
-from ..vehicle import Vehicle
+from ..vehicle import Motor, Vehicle
 from . import tilt_study
 from .scenario import CONTROL_SCENARIO
+
+#: The actuator of the section 4.3 experiment, on both plants: a first-order motor per rotor
+#: (tau_m = 30 ms, within the 20-70 ms of real motors; RotorPy's Crazyflie has 72 ms), and on
+#: the Rust plants the rotor-acceleration reaction ``-Jr sum s_i u_dot_i e3`` that MuJoCo's
+#: hinges carry. ``None`` would be the ideal actuator: instant rotor speeds on the N-E plant,
+#: MuJoCo's rotor servo (a double pole at -1/h, h = 1 ms, the MuJoCo step) on the other, two different
+#: actuators (issue 10: all-gain margins of 33 against 1.2).
+SCENARIO_MOTOR: Motor | None = Motor(time_constant=0.03)
 
 #: The plants the experiment can fly.
 EXPERIMENT_PLANTS = ("ne", "mujoco")
@@ -81,10 +96,13 @@ class ControlRuns:
     fig3: dict[str, Fig3Rows] = field(default_factory=dict)
 
 
-def scenario_objects(quick: bool) -> tuple[Vehicle, Helix, Gains, np.ndarray, float]:
-    """The vehicle, helix, nominal gains, initial state and duration (s) of the scenario."""
+def scenario_objects(quick: bool, motor: bool = True) -> tuple[Vehicle, Helix, Gains, np.ndarray, float]:
+    """The vehicle (with :data:`SCENARIO_MOTOR` if ``motor``, else ideal actuators), helix,
+    nominal gains, initial state and duration (s) of the scenario."""
     sc = CONTROL_SCENARIO
     vehicle = Vehicle.preset(sc["vehicle"])
+    if motor and SCENARIO_MOTOR is not None:
+        vehicle = vehicle.replace(motor=SCENARIO_MOTOR)
     h = sc["helix"]
     helix = Helix(radius=h["radius"], rate=h["rate"], climb=h["climb"], start=h["start"], yaw=h["yaw"])
     gp = sc["gains"]
@@ -95,8 +113,11 @@ def scenario_objects(quick: bool) -> tuple[Vehicle, Helix, Gains, np.ndarray, fl
 
 
 def scenario_loop(vehicle: Vehicle, plant: str, compensation: str, **kw: Any) -> ClosedLoop:
-    """A :class:`ClosedLoop` with the scenario's step, control period, scheme and transient."""
+    """A :class:`ClosedLoop` with the scenario's step, control period, scheme and transient,
+    and (unless ``rotor_acceleration`` is given) the rotor-acceleration torque on the Rust plants
+    for a vehicle with a first-order motor (the reaction MuJoCo's hinges always have)."""
     sc = CONTROL_SCENARIO
+    kw.setdefault("rotor_acceleration", not vehicle.motor.is_ideal)
     return ClosedLoop(
         vehicle,
         plant=plant,
@@ -238,7 +259,14 @@ def run_experiments(
     rel_tol = {"ne": 2e-3 if quick else 5e-4, "mujoco": 1e-2 if quick else 3e-3}
 
     res: dict[str, Any] = {
-        "scenario": {**CONTROL_SCENARIO, "duration_used": duration, "quick": quick, "gains_nominal": gains.to_dict()},
+        "scenario": {
+            **CONTROL_SCENARIO,
+            "duration_used": duration,
+            "quick": quick,
+            "gains_nominal": gains.to_dict(),
+            "motor": None if vehicle.motor.is_ideal else asdict(vehicle.motor),
+            "rotor_acceleration": not vehicle.motor.is_ideal,
+        },
         "criterion": {**asdict(Criterion()), "definition": CRITERION_DEFINITION},
         "tracking_rmse": {},
         "tracking": {},
@@ -297,8 +325,12 @@ def run_experiments(
     res["margin_vs_tilt_settings"] = tilt_study.settings(quick)
     res["fig3"], runs.fig3 = fig3_runs(vehicle, gains, family, quick, say)
     if "ne" in plants:
-        res["continuous_limit"] = tilt_study.continuous_limit(vehicle, gains, quick=quick, log=say)
+        ideal = scenario_objects(quick, motor=False)[0]
+        res["continuous_limit"] = tilt_study.continuous_limit(ideal, gains, quick=quick, log=say)
     say(f"margin vs tilt in {time.perf_counter() - tic_family:.1f} s")
+    from .actuator_margins import actuator_margin_table
+
+    res["actuator_margins"] = actuator_margin_table(quick=quick, plants=tuple(plants), log=say)
     res["wall_time_s"] = time.perf_counter() - tic
     return res, runs
 

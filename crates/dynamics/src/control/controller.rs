@@ -40,6 +40,23 @@
 //! iterated to a fixed point from the previous sample's `Omega_r` (a contraction by about
 //! `Jr |omega| |du/dM|`, 1e-2 for the `paper` vehicle; at most [`GYRO_ITERATIONS`]).
 //!
+//! **Motor lead** ([`ControllerConfig::motor_lead`], off by default): with the vehicle's
+//! first-order motor `tau_m u_dot = clamp(c) - u` (docs/design.md section 7) a sampled command `c`
+//! held over the period `T` moves the motor by `u_{k+1} = c_k + (u_k - c_k) a`,
+//! `a = exp(-T / tau_m)`. The controller runs that model on its own commands (an open-loop
+//! observer `u_hat`, exact when the plant's motor is the model: it starts, like the plants, at
+//! the start speeds) and commands
+//!
+//! ```text
+//! c_k = clamp(u_hat_k + K (u_des_k - u_hat_k)),   K = (1 - exp(-T / tau_l)) / (1 - a)
+//! ```
+//!
+//! for the allocated speeds `u_des`: at the samples the motor then follows `u_des` as a
+//! first-order lag of time constant `tau_l` (`u_{k+1} = u_k + (1 - exp(-T / tau_l)) (u_des_k - u_k)`)
+//! instead of `tau_m`, the lead-lag `(1 + tau_m s) / (1 + tau_l s)` on the command. `tau_l =
+//! tau_m` is no lead (`K = 1`); `tau_l -> 0` is dead-beat (`K = 1 / (1 - a)`, about `tau_m / T`).
+//! Commands clipped to the speed limits count as saturated rotors.
+//!
 //! Anti-windup by conditional integration: the attitude integrator does not integrate over a
 //! sample whose allocation saturated a rotor, the position integrator not over one that
 //! saturated a rotor or hit the tilt limit. Integrators are advanced by forward Euler over the
@@ -52,6 +69,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::control::allocation::{Allocator, SpeedLimits};
 use crate::control::reference::{RefSample, Reference};
+use crate::effects::Motor;
 use crate::error::{Error, Result};
 use crate::models::lagrange::LagrangeTerms;
 use crate::models::{split, State};
@@ -221,6 +239,10 @@ pub struct ControllerConfig {
     /// vertical part is `m g`), so the attitude dynamics are those of the cascade's inner loop
     /// with nothing moving the reference. The reference only sets the recorded position error.
     pub attitude_hold: Option<Vector3<f64>>,
+    /// `Some(tau_l)`: the motor lead of the module docs, the time constant (s, `> 0`) with which
+    /// the vehicle's first-order motor is made to follow the allocated speeds (default `None`:
+    /// the allocated speeds are the command). Needs a vehicle with a first-order motor.
+    pub motor_lead: Option<f64>,
 }
 
 impl ControllerConfig {
@@ -233,6 +255,7 @@ impl ControllerConfig {
             gyroscopic: true,
             anti_windup: true,
             attitude_hold: None,
+            motor_lead: None,
         }
     }
 }
@@ -250,6 +273,9 @@ pub struct ControllerState {
     pub spin: f64,
     /// The last desired attitude (picks the Euler-angle branch of the next one), rad.
     pub eta_hint: Vector3<f64>,
+    /// With the motor lead: the observer's motor speeds `u_hat` at the next update, rad/s
+    /// (empty without it).
+    pub motor: Vec<f64>,
 }
 
 /// Everything one update computed (for records and diagnostics).
@@ -455,6 +481,7 @@ pub struct Controller {
     sequence: EulerSequence,
     allocator: Allocator,
     config: ControllerConfig,
+    motor: Motor,
 }
 
 impl Controller {
@@ -487,11 +514,28 @@ impl Controller {
                 ));
             }
         }
+        if let Some(lead) = config.motor_lead {
+            if vehicle.motor.is_ideal() {
+                return Err(Error::invalid(
+                    "motor_lead",
+                    "None for a vehicle without a first-order motor (the lead inverts its time constant)",
+                    lead,
+                ));
+            }
+            if !(lead.is_finite() && lead > 0.0) {
+                return Err(Error::invalid(
+                    "motor_lead",
+                    "a finite time constant > 0 (s)",
+                    lead,
+                ));
+            }
+        }
         Ok(Self {
             body,
             sequence,
             allocator,
             config,
+            motor: vehicle.motor,
         })
     }
 
@@ -522,12 +566,20 @@ impl Controller {
         let mut u = vec![0.0; n];
         let weight = self.body.mass * self.body.gravity;
         self.allocator.allocate(weight, &Vector3::zeros(), &mut u);
+        let motor = match self.config.motor_lead {
+            Some(_) => u
+                .iter()
+                .map(|x| x.clamp(self.motor.speed_min, self.motor.speed_max))
+                .collect(),
+            None => Vec::new(),
+        };
         ControllerState {
             position_integral: Vector3::zeros(),
             attitude_integral: Vector3::zeros(),
             spin: self.allocator.spin_sum(&u),
             u,
             eta_hint: Vector3::new(q0[3], q0[4], q0[5]),
+            motor,
         }
     }
 
@@ -580,6 +632,28 @@ impl Controller {
             (plus - minus) / (2.0 * h),
             (plus - eta0 * 2.0 + minus) / (h * h),
         ]
+    }
+
+    /// The motor lead of the module docs: turns the allocated speeds in `state.u` into the
+    /// commands, steps the observer `state.motor` over the period, returns the number of
+    /// commands clipped to the speed limits.
+    fn lead(&self, state: &mut ControllerState, period: f64, lead: f64) -> usize {
+        let m = &self.motor;
+        let a = (-period / m.time_constant).exp();
+        let gain = -(-period / lead).exp_m1() / -(-period / m.time_constant).exp_m1();
+        let lim = self.config.speed_limits;
+        let mut clipped = 0;
+        for (u, hat) in state.u.iter_mut().zip(state.motor.iter_mut()) {
+            let c = *hat + gain * (*u - *hat);
+            let held = c.clamp(lim.min, lim.max);
+            if held != c {
+                clipped += 1;
+            }
+            *u = held;
+            let target = held.clamp(m.speed_min, m.speed_max);
+            *hat = target + (*hat - target) * a;
+        }
+        clipped
     }
 
     /// One control update at time `t` (s) from the measured state `q` (canonical), with control
@@ -660,6 +734,9 @@ impl Controller {
             }
         }
         state.spin = spin;
+        if let Some(lead) = cfg.motor_lead {
+            saturated = saturated.max(self.lead(state, period, lead));
+        }
 
         // Integrators (conditional integration while saturated).
         let hold = cfg.anti_windup && saturated > 0;
@@ -743,6 +820,82 @@ mod tests {
         assert_relative_eq!(w[0], 3.5 - std::f64::consts::TAU);
         assert_relative_eq!(w[1], -3.5 + std::f64::consts::TAU);
         assert_relative_eq!(w[2], std::f64::consts::PI);
+    }
+
+    fn motor_vehicle(tau: f64) -> Vehicle {
+        Vehicle {
+            motor: Motor {
+                time_constant: tau,
+                ..Motor::default()
+            },
+            ..Vehicle::paper()
+        }
+    }
+
+    #[test]
+    fn motor_lead_makes_the_motor_follow_with_the_lead_time_constant() {
+        let (tau, lead, period) = (0.03, 0.01, 0.002);
+        let v = motor_vehicle(tau);
+        let config = ControllerConfig {
+            motor_lead: Some(lead),
+            ..ControllerConfig::for_vehicle(&v)
+        };
+        let ctl = Controller::new(&v, EulerSequence::Zyx, config).unwrap();
+        let mut state = ctl.start(&State::zeros());
+        let mut motor = state.motor.clone(); // the plant's motor, stepped exactly
+        let a = (-period / tau).exp();
+        let b = (-period / lead).exp();
+        let hover = v.hover_speed();
+        for k in 0..50 {
+            // Allocated speeds that move every sample (a small staircase about hover).
+            let want: Vec<f64> = (0..4)
+                .map(|i| hover + 20.0 * ((k + i) as f64 * 0.3).sin())
+                .collect();
+            state.u.copy_from_slice(&want);
+            let before = motor.clone();
+            assert_eq!(ctl.lead(&mut state, period, lead), 0);
+            for i in 0..4 {
+                // The plant's motor under the held command, closed form.
+                motor[i] = state.u[i] + (motor[i] - state.u[i]) * a;
+                // It moved towards the allocated speed as a lag of tau_l would have.
+                let lagged = want[i] + (before[i] - want[i]) * b;
+                assert_relative_eq!(motor[i], lagged, max_relative = 1e-12);
+                // The observer is the plant's motor.
+                assert_relative_eq!(state.motor[i], motor[i], max_relative = 1e-12);
+            }
+        }
+        // A lead equal to the motor's own time constant is no lead.
+        let mut same = ctl.start(&State::zeros());
+        same.u.iter_mut().for_each(|u| *u = hover + 5.0);
+        ctl.lead(&mut same, period, tau);
+        assert!(same.u.iter().all(|u| (u - hover - 5.0).abs() < 1e-9));
+        // A command beyond the speed limits is clipped and counted.
+        let mut big = ctl.start(&State::zeros());
+        big.u.iter_mut().for_each(|u| *u = 1.9 * hover);
+        assert_eq!(ctl.lead(&mut big, period, lead), 4);
+        assert!(big.u.iter().all(|u| *u == 2.0 * hover));
+    }
+
+    #[test]
+    fn motor_lead_needs_a_motor_and_a_positive_time_constant() {
+        let ideal = Vehicle::paper();
+        let with = |v: &Vehicle, lead: f64| {
+            let config = ControllerConfig {
+                motor_lead: Some(lead),
+                ..ControllerConfig::for_vehicle(v)
+            };
+            Controller::new(v, EulerSequence::Zyx, config).map(|_| ())
+        };
+        let e = with(&ideal, 0.01).unwrap_err().to_string();
+        assert!(
+            e.contains("motor_lead") && e.contains("first-order motor"),
+            "{e}"
+        );
+        for bad in [0.0, -0.01, f64::NAN, f64::INFINITY] {
+            let e = with(&motor_vehicle(0.03), bad).unwrap_err().to_string();
+            assert!(e.contains("motor_lead"), "{e}");
+        }
+        assert!(with(&motor_vehicle(0.03), 0.01).is_ok());
     }
 
     #[test]
