@@ -57,6 +57,29 @@ def test_fig3_scenario_is_where_the_models_differ_most():
     assert closed_loop.fig3_scenario(family) == ("mujoco", 1)
 
 
+@pytest.mark.parametrize("bracket", [(1.0, 64.0), (2.0, 3.0), (30.0, 40.0), (1.0, 1.5)])
+def test_parallel_margins_find_the_margin_from_any_bracket(bracket):
+    """The side-by-side bisection (on the Rust plant here: run_together flies its jobs one by
+    one) moves a bracket that misses the margin (below, above) until it holds it, and agrees
+    with ClosedLoop.margin."""
+    from fastrotor.control import Job
+    from fastrotor.control.loop import _scale
+    from fastrotor.experiments import tilt_study
+
+    vehicle, helix, gains, q0, _ = closed_loop.scenario_objects(True)
+    loop = closed_loop.scenario_loop(vehicle, "ne", "rel")
+    steps = loop.steps_for(7.0)
+    ref = loop.margin(q0, helix, gains, steps=steps, rel_tol=0.01)
+    (got,) = tilt_study.parallel_margins(
+        lambda i, s: Job(loop, q0, helix, _scale(gains, "attitude", s)), 1, steps, [bracket], 0.01
+    )
+    assert got["margin"] <= ref.unstable and got["unstable"] >= ref.margin
+    assert got["margin"] == pytest.approx(ref.margin, rel=0.02)
+    assert tilt_study.seeded_bracket(None) == tilt_study.MUJOCO_BRACKET
+    assert tilt_study.seeded_bracket(0.0) == tilt_study.MUJOCO_BRACKET
+    assert tilt_study.seeded_bracket(20.0) == (20.0 / tilt_study.SEED_SPAN, 20.0 * tilt_study.SEED_SPAN)
+
+
 def test_experiment_plants_are_checked():
     assert closed_loop.check_plants(["NE", "mujoco"]) == ["ne", "mujoco"]
     with pytest.raises(ValueError, match=r"plants\[1\].*'simscape'"):

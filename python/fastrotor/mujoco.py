@@ -484,18 +484,9 @@ class MujocoPlant:
             mujoco.mj_step(m, d)
 
     def _motor_step(self, speed: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One MuJoCo step ``h`` of the first-order motor from the motor states ``speed`` (..., n)
-        under the held commands ``u`` (..., n): ``u_m(t) = c + d0 exp(-t / tau)``,
-        ``c = clamp(u, u_min, u_max)``, ``d0 = speed - c``; returns the exact step means of
-        ``u_m`` and ``u_m^2`` and the motor states at the step's end."""
-        motor, h = self._par.motor, self.timestep
-        c = np.clip(u, motor.speed_min, motor.speed_max)
-        tau = motor.time_constant
-        e = math.exp(-h / tau)
-        d0 = speed - c
-        f1 = tau * (1.0 - e) / h
-        f2 = tau * (1.0 - e * e) / (2.0 * h)
-        return c + d0 * f1, c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2, c + d0 * e
+        """One MuJoCo step of the vehicle's first-order motor (:func:`_motor_step`)."""
+        m = self._par.motor
+        return _motor_step(speed, u, m.time_constant, m.speed_min, m.speed_max, self.timestep)
 
     def _ctrl_of_means(self, mean: np.ndarray, mean_sq: np.ndarray) -> np.ndarray:
         """Controls (..., 4 n) for a step whose rotor speeds have the means ``mean`` and
@@ -697,18 +688,30 @@ class MujocoPlantBatch:
     over the batch, which is what makes a batch cheaper than ``size`` separate plants; each
     copy's angles are continuous since its reset, as in :class:`MujocoPlant`.
     ``max_rotor_speed_deviation`` (size,) is each copy's worst relative rotor-speed deviation
-    since the reset. With a first-order motor or drag every copy carries them as
+    since the reset. With first-order motors or drag every copy carries them as
     :meth:`MujocoPlant.step` does (the motor states ``motor_speed`` (size, n_rotors), stepped
-    for the whole batch at once).
+    for the whole batch at once); ``motors`` (one :class:`~fastrotor.Motor` per copy, default
+    the plant vehicle's) lets the copies differ in their motor (the MuJoCo model does not
+    depend on it).
     """
 
-    def __init__(self, plant: MujocoPlant, size: int) -> None:
+    def __init__(self, plant: MujocoPlant, size: int, motors: Any = None) -> None:
         if not isinstance(plant, MujocoPlant):
             raise TypeError(f"plant must be a fastrotor.mujoco.MujocoPlant, got {type(plant).__name__}")
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
             raise _invalid("size", "an integer >= 1", size)
         self.plant = plant
         self.size = size
+        if motors is None:
+            motors = [plant._par.motor] * size
+        motors = list(motors)
+        if len(motors) != size or not all(isinstance(m, Motor) for m in motors):
+            raise _invalid("motors", f"None or {size} fastrotor.Motor (one per copy)", motors)
+        #: Each copy's motor (default the plant vehicle's): copies may differ in their motor only.
+        self.motors = motors
+        self._tau = np.array([[m.time_constant] for m in motors])
+        self._bounds = (np.array([[m.speed_min] for m in motors]), np.array([[m.speed_max] for m in motors]))
+        self._ideal = np.array([m.is_ideal for m in motors])
         self.data = [plant.data] + [mujoco.MjData(plant.model) for _ in range(size - 1)]
         self._eta_prev: np.ndarray | None = None
         self._q: np.ndarray | None = None
@@ -727,15 +730,12 @@ class MujocoPlantBatch:
         if u0.shape != (self.size, pl.n_rotors):
             raise _invalid_shape("u0", f"({self.size}, {pl.n_rotors})", u0.shape)
         eta = np.empty((self.size, 3))
-        motor = np.empty((self.size, pl.n_rotors))
         for i, d in enumerate(self.data):
             pl.data = d
             pl.reset(q0[i], u0[i])
             eta[i] = pl._eta_prev
-            if pl.motor_speed is not None:
-                motor[i] = pl.motor_speed
         pl.data = self.data[0]
-        self.motor_speed = None if pl._par.motor.is_ideal else motor
+        self.motor_speed = None if self._ideal.all() else u0.copy()
         self._eta_prev = eta
         self.max_rotor_speed_deviation = np.zeros(self.size)
         self._q = self._states()
@@ -784,7 +784,7 @@ class MujocoPlantBatch:
         ua = pl._check_u("u", u[idx], (idx.size, pl.n_rotors))
         m, nsub, dof = pl.model, pl.substeps, pl._hinge_dof
         bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-        if pl._effects:
+        if self.motor_speed is not None or not pl._par.drag.is_zero:
             target = self._advance_effects(idx, ua)
         else:
             target = ua
@@ -801,18 +801,22 @@ class MujocoPlantBatch:
         self._q[idx] = q
         return self._q.copy()
 
-
     def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
         """:meth:`MujocoPlant._advance` for copies ``idx`` under commands ``u`` (len(idx), n):
         the motor states of the copies stepped together per MuJoCo step, then each copy's
         drag and step. Returns what the hinges track at the end (motor states, or ``u``)."""
         pl = self.plant
         m = pl.model
+        ideal = self._ideal[idx, None]
+        tau = np.where(ideal, 1.0, self._tau[idx])  # ideal copies: u itself, below
+        lo, hi = self._bounds[0][idx], self._bounds[1][idx]
         for _ in range(pl.substeps):
             if self.motor_speed is None:
                 mean, mean_sq = u, u * u
             else:
-                mean, mean_sq, self.motor_speed[idx] = pl._motor_step(self.motor_speed[idx], u)
+                mean, mean_sq, speed = _motor_step(self.motor_speed[idx], u, tau, lo, hi, pl.timestep)
+                mean, mean_sq = np.where(ideal, u, mean), np.where(ideal, u * u, mean_sq)
+                self.motor_speed[idx] = np.where(ideal, u, speed)
             ctrl = pl._ctrl_of_means(mean, mean_sq)
             for k, i in enumerate(idx):
                 d = self.data[i]
@@ -823,6 +827,22 @@ class MujocoPlantBatch:
                 mujoco.mj_step(m, d)
         pl.data = self.data[0]
         return u if self.motor_speed is None else self.motor_speed[idx]
+
+
+def _motor_step(
+    speed: np.ndarray, u: np.ndarray, tau: Any, speed_min: Any, speed_max: Any, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One MuJoCo step ``h`` of first-order motors from the motor states ``speed`` (..., n)
+    under the held commands ``u`` (..., n), time constants ``tau`` (> 0) and bounds broadcasting
+    against them: ``u_m(t) = c + d0 exp(-t / tau)``, ``c = clamp(u, u_min, u_max)``,
+    ``d0 = speed - c``; returns the exact step means of ``u_m`` and ``u_m^2`` and the motor
+    states at the step's end."""
+    c = np.clip(u, speed_min, speed_max)
+    e = np.exp(-h / np.asarray(tau, dtype=float))
+    d0 = speed - c
+    f1 = tau * (1.0 - e) / h
+    f2 = tau * (1.0 - e * e) / (2.0 * h)
+    return c + d0 * f1, c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2, c + d0 * e
 
 
 def _rotation_of_quaternion(quat: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks, _core
-from ..vehicle import Vehicle
+from ..vehicle import Motor, Vehicle
 from .gains import Gains, _choice, _vector
 from .references import _Reference, _reference
 
@@ -516,7 +516,6 @@ class ClosedLoop:
             u = sess.update(q)
         return sess.result(extra={"max_rotor_speed_deviation": float(plant.max_rotor_speed_deviation)})
 
-
     def _plant_start(self, first: np.ndarray) -> np.ndarray:
         """The rotor speeds a MuJoCo run starts from, as the Rust plants do: the first command
         (ideal actuators), or with a first-order motor the controller's start, the hover speeds
@@ -559,8 +558,9 @@ def run_together(
     :class:`~fastrotor.mujoco.MujocoPlantBatch` (one control update per job and one plant
     sample per still-running job each period; a job stops at its criterion's violation), so
     the Python overhead of a period and the state conversions are shared by the batch. The
-    MuJoCo jobs must share the vehicle, the plant step, the control period and the sequence
-    (their compensation, gains, references, starts and attitude holds may differ).
+    MuJoCo jobs must share the vehicle apart from its motor, the plant step, the control period
+    and the sequence (their motors, compensation, gains, references, starts, attitude holds and
+    motor leads may differ).
     """
     if isinstance(jobs, Job) or not isinstance(jobs, Iterable):
         raise TypeError(f"jobs must be a sequence of fastrotor.control.Job, got {type(jobs).__name__}")
@@ -578,18 +578,15 @@ def run_together(
             out[i] = j.loop.run(j.q0, j.reference, j.gains, steps=n, record_every=record_every, criterion=criterion)
     if mj:
         first = jobs[mj[0]].loop
+
+        def plant_of(lp: ClosedLoop) -> tuple[Any, ...]:
+            return (lp.vehicle.replace(motor=Motor()).to_dict(), lp.dt, lp.control_every, lp.sequence)
+
         for i in mj:
-            lp = jobs[i].loop
-            same = (lp.vehicle.to_dict(), lp.dt, lp.control_every, lp.sequence) == (
-                first.vehicle.to_dict(),
-                first.dt,
-                first.control_every,
-                first.sequence,
-            )
-            if not same:
+            if plant_of(jobs[i].loop) != plant_of(first):
                 raise ValueError(
-                    f"jobs[{i}] must share the vehicle, dt, control_every and sequence of jobs[{mj[0]}] "
-                    "to fly side by side on MuJoCo"
+                    f"jobs[{i}] must share the vehicle (apart from its motor), dt, control_every and sequence of "
+                    f"jobs[{mj[0]}] to fly side by side on MuJoCo"
                 )
         results = _run_mujoco_together([jobs[i] for i in mj], n, record_every, criterion)
         for i, r in zip(mj, results):
@@ -603,7 +600,7 @@ def _run_mujoco_together(
     from ..mujoco import MujocoPlantBatch
 
     loop = jobs[0].loop
-    batch = MujocoPlantBatch(loop._mujoco_plant(), len(jobs))
+    batch = MujocoPlantBatch(loop._mujoco_plant(), len(jobs), motors=[j.loop.vehicle.motor for j in jobs])
     sessions = [
         j.loop.session(
             j.q0,

@@ -40,15 +40,20 @@ class Claim:
     passed: bool
     detail: str
     numbers: dict[str, Any] = field(default_factory=dict)
+    #: Why it passed or failed, from the measured mechanism (section 4.3 claims; else empty).
+    why: str = ""
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        d = {
             "name": self.name,
             "claim": self.text,
             "pass": self.passed,
             "detail": self.detail,
             "numbers": self.numbers,
         }
+        if self.why:
+            d["why"] = self.why
+        return d
 
 
 def _sci(x: float) -> str:
@@ -219,9 +224,61 @@ def _curve_text(curve: list[list[float]]) -> str:
     return " -> ".join(f"{m:.3g}" for _, m in curve) + f" (tilt {curve[0][0]:g} -> {curve[-1][0]:g} rad)"
 
 
+def _change(curve: list[list[float]]) -> float:
+    """Relative change of a margin curve from the smallest to the largest tilt."""
+    return curve[-1][1] / curve[0][1] - 1 if curve[0][1] > 0 else math.nan
+
+
+def _nominal_ending(fam: dict[str, list[dict[str, Any]]], comp: str, yaw: str, tilt: float) -> str:
+    """How the nominal-gain run of ``comp`` at ``(yaw, tilt)`` ended, in words ('' if stable)."""
+    for r in fam.get(comp, []):
+        if r["yaw"] == yaw and r["tilt"] == tilt:
+            nom = r.get("nominal") or {}
+            if nom.get("status", "bounded") != "bounded":
+                t = nom.get("violation_time")
+                return f"{nom['status'].replace('_', ' ')}" + (f" at {t:.2f} s" if t is not None else "")
+    return ""
+
+
+def _why_tilt(kind: str, passed: bool, fam: dict[str, list[dict[str, Any]]], key: str, yaw: str, words: str) -> str:
+    """The mechanism behind a tilt claim (``kind`` "flat", "falls" or "ratio"), from the three
+    compensations' curves: E-L and r-E-L differ only by W(eta) (W = I level), ``none`` drops
+    the Coriolis and gyroscopic terms too. A change that all three share is not the inversion's;
+    one that E-L (and none) show and r-E-L does not is."""
+    curves = {c: _by_yaw(fam[c], key)[yaw] for c in ("el", "rel", "none") if c in fam}
+    ch = {c: _change(v) for c, v in curves.items()}
+    lo, hi = curves["rel"][0][0], curves["rel"][-1][0]
+    first = {c: v[0][1] for c, v in curves.items()}
+    same_level = max(first.values()) / max(min(first.values()), 1e-300) - 1 <= TILT_FLAT
+    level = (
+        f"At tilt {lo:g} rad the three compensations have the {'same' if same_level else 'different'} margin ("
+        + ", ".join(f"{c} {v:.3g}" for c, v in first.items())
+        + ")"
+        + (": the limit there is the sampled loop with its motors, not the model inverted." if same_level else ".")
+    )
+    moves = ", ".join(f"{c} {100 * v:+.0f}%" for c, v in ch.items() if math.isfinite(v))
+    shared = all(math.isfinite(v) for v in ch.values()) and max(ch.values()) - min(ch.values()) <= TILT_FLAT
+    if shared:
+        cause = (
+            f"From {lo:g} to {hi:g} rad all three move alike ({moves}): a limit the compensations share (the "
+            "thrust and rotor-speed headroom of the tilted helix, the cascade through the position loop), not "
+            "E-L's W^T error."
+        )
+    else:
+        cause = (
+            f"From {lo:g} to {hi:g} rad they part ({moves}): r-E-L's exact inversion keeps what E-L's W^T error "
+            "(and none's missing Coriolis terms) lose as the attitude tilts."
+        )
+    ends = [f"{c} {e}" for c in ("el", "rel", "none") if (e := _nominal_ending(fam, c, yaw, hi)) and c in curves]
+    if ends:
+        cause += f" At {hi:g} rad the nominal-gain run itself fails for " + ", ".join(ends) + " (margin 0)."
+    verdict = "Holds" if passed else "Fails"
+    return f"{verdict} ({words}). {level} {cause}"
+
+
 def _tilt_claims(plant: str, fam: dict[str, list[dict[str, Any]]]) -> list[Claim]:
     """Per scaling and yaw mode: r-E-L flat, E-L falling, r-E-L >= TILT_RATIO x E-L at the
-    largest tilt."""
+    largest tilt; each with the mechanism (:func:`_why_tilt`)."""
     out = []
     where = PLANT_WORDS.get(plant, plant)
     for key, what in SCALING_WORDS.items():
@@ -238,6 +295,9 @@ def _tilt_claims(plant: str, fam: dict[str, list[dict[str, Any]]]) -> list[Claim
                     change >= -TILT_FLAT,
                     f"r-E-L {_curve_text(r_c)}, worst {100 * change:+.1f}%",
                     {"curve": r_c, "worst_change": change},
+                    why=_why_tilt(
+                        "flat", change >= -TILT_FLAT, fam, key, yaw, f"r-E-L's worst change {100 * change:+.1f}%"
+                    ),
                 )
             )
             fall = e_c[-1][1] / e_c[0][1] - 1 if e_c[0][1] > 0 else 0.0
@@ -249,6 +309,7 @@ def _tilt_claims(plant: str, fam: dict[str, list[dict[str, Any]]]) -> list[Claim
                     fall < -TILT_FLAT,
                     f"E-L {_curve_text(e_c)}, {100 * fall:+.1f}%",
                     {"curve": e_c, "change": fall},
+                    why=_why_tilt("falls", fall < -TILT_FLAT, fam, key, yaw, f"E-L {100 * fall:+.1f}%"),
                 )
             )
             r_m, e_m = r_c[-1][1], e_c[-1][1]
@@ -261,6 +322,7 @@ def _tilt_claims(plant: str, fam: dict[str, list[dict[str, Any]]]) -> list[Claim
                     ratio >= TILT_RATIO,
                     f"tilt {r_c[-1][0]:g} rad: r-E-L {r_m:.4g} / E-L {e_m:.4g} = {ratio:.3g}x",
                     {"rel": r_m, "el": e_m, "ratio": _finite(ratio)},
+                    why=_why_tilt("ratio", ratio >= TILT_RATIO, fam, key, yaw, f"ratio {ratio:.3g}x"),
                 )
             )
     return out
@@ -286,6 +348,19 @@ def _agreement_claim(mvt: dict[str, Any]) -> Claim:
                         "difference": d,
                     }
     within = sum(d <= PLANT_AGREEMENT for d in diffs)
+    by_comp = {}
+    for comp in mvt["ne"]:
+        pairs = [(a[k], b[k]) for a, b in zip(mvt["ne"][comp], mvt["mujoco"][comp]) for k in SCALING_WORDS]
+        by_comp[comp] = sum(abs(b - a) <= PLANT_AGREEMENT * a for a, b in pairs if a > 0)
+    why = (
+        f"{'Holds' if within == len(diffs) else 'Fails'}: both plants fly the same first-order motors (and the "
+        "rotor-acceleration reaction), so they differ only in how the rigid body is integrated (N-E in Rust, "
+        "MuJoCo's multibody RK4 with rotor bodies on hinges); margins within "
+        f"{100 * PLANT_AGREEMENT:g}% per compensation: "
+        + ", ".join(f"{c} {n} of {2 * len(mvt['ne'][c])}" for c, n in by_comp.items())
+        + f". The worst pair ({worst['comp']}, {SCALING_WORDS[worst['scaling']]}, tilt {worst['tilt']:g}, "
+        f"yaw {worst['yaw']}) is {100 * worst['difference']:.0f}% apart."
+    )
     return Claim(
         "tilt_plants_agree",
         f"Both plants agree on each margin of the tilt family within {100 * PLANT_AGREEMENT:g}% (same actuator)",
@@ -293,6 +368,7 @@ def _agreement_claim(mvt: dict[str, Any]) -> Claim:
         f"{within} of {len(diffs)} margins within; worst: {worst['comp']} {SCALING_WORDS[worst['scaling']]}, "
         f"tilt {worst['tilt']:g} yaw {worst['yaw']}: N-E {worst['ne']:.4g}, MuJoCo {worst['mujoco']:.4g}",
         {"within": within, "count": len(diffs), "worst": {**worst, "difference": _finite(worst["difference"])}},
+        why=why,
     )
 
 
@@ -305,6 +381,18 @@ def _nominal_claims(ctl: dict[str, Any]) -> list[Claim]:
     for plant in ctl.get("margins", {}):
         m, k = ctl["margins"][plant], ctl["margins_ki"][plant]
         if "el" in m and "rel" in m:
+            spread = {
+                what: max(v.values()) / max(min(v.values()), 1e-300) - 1
+                for what, v in (("all gains", m), ("Ki alone", k))
+            }
+            passed = m["rel"] > m["el"] and k["rel"] > k["el"]
+            why = (
+                f"{'Holds' if passed else 'Fails'}: at this helix's tilt the three compensations are "
+                + " and ".join(f"{100 * d:.1f}% apart ({w})" for w, d in spread.items())
+                + "; where they are within a few percent the limit is the sampled loop with its motors, common to "
+                "all three (even to none, which drops the Coriolis terms), so the sign of r-E-L - E-L is not the "
+                "paper's effect; the tilt family shows where the models separate."
+            )
             out.append(
                 Claim(
                     f"control_margin_nominal_{plant}",
@@ -314,6 +402,7 @@ def _nominal_claims(ctl: dict[str, Any]) -> list[Claim]:
                     f"all gains: r-E-L {m['rel']:.4g}, E-L {m['el']:.4g}, none {m.get('none', math.nan):.4g}; "
                     f"Ki alone: r-E-L {k['rel']:.4g}, E-L {k['el']:.4g}, none {k.get('none', math.nan):.4g}",
                     {"all_gains": m, "ki": k},
+                    why=why,
                 )
             )
     return out
@@ -354,6 +443,13 @@ def _continuous_claims(cl: dict[str, Any]) -> list[Claim]:
             f"period {period * 1e3:g} ms: "
             + ", ".join(f"tilt {t:.2f} rad {rel[t]:.4g} ({100 * d:+.1f}%)" for t, d in rel_dev.items()),
             {"routh_ki_scale": routh, "period": period, "rel": [[t, m] for t, m in rel.items()]},
+            why=(
+                f"{'Holds' if all(abs(d) <= ROUTH_TOLERANCE for d in rel_dev.values()) else 'Fails'}: with ideal "
+                "actuators and the control period at the step, r-E-L's torque W^-T (J_R a + C eta_dot) - M_g is the "
+                "N-E plant's exact inverse, so each axis is eta_ddot = kp e + ki int(e) + kd e_dot, stable iff "
+                f"ki < kp kd; the measured limit sits within {100 * max(abs(d) for d in rel_dev.values()):.1f}% "
+                "of it at every attitude (what remains is the 0.2 ms sampling)."
+            ),
         ),
         Claim(
             "continuous_limit_el_moves_with_tilt",
@@ -363,6 +459,12 @@ def _continuous_claims(cl: dict[str, Any]) -> list[Claim]:
             f"period {period * 1e3:g} ms: "
             + ", ".join(f"tilt {t:.2f} rad {el[t]:.4g} ({100 * d:+.1f}%)" for t, d in el_dev.items()),
             {"routh_ki_scale": routh, "period": period, "el": [[t, m] for t, m in el.items()]},
+            why=(
+                f"{'Holds' if abs(el_dev[max(el_dev)]) > ROUTH_TOLERANCE else 'Fails'}: E-L's torque is W^T times "
+                "r-E-L's, the same at the level attitude (W = I: "
+                f"{100 * el_dev[min(el_dev)]:+.1f}% from kp kd) and a gain and cross-coupling error of the loop once "
+                f"tilted ({100 * el_dev[max(el_dev)]:+.1f}% at {max(el_dev):.2f} rad): the paper's mechanism, isolated."
+            ),
         ),
     ]
 

@@ -277,6 +277,7 @@ def run_experiments(
         "figures": [],
     }
     runs = ControlRuns()
+    found: dict[str, dict[str, dict[str, Margin]]] = {}
     for plant in plants:
         t_plant = time.perf_counter()
         loops = {c: scenario_loop(vehicle, plant, c) for c in COMPENSATIONS}
@@ -292,7 +293,10 @@ def run_experiments(
             f"[{plant}] tracking RMSE (m): "
             + ", ".join(f"{c} {res['tracking_rmse'][plant][c]:.3e}" for c in COMPENSATIONS)
         )
-        margins = nominal_margins(vehicle, plant, loops, q0, helix, gains, steps, quick, rel_tol[plant], say)
+        margins = nominal_margins(
+            vehicle, plant, loops, q0, helix, gains, steps, quick, rel_tol[plant], say, seeds=found.get("ne")
+        )
+        found[plant] = margins
         for sc in SCALINGS:
             say(f"[{plant}] margin ({sc}): " + ", ".join(f"{c} {margins[sc][c].margin:.4g}" for c in COMPENSATIONS))
         res["margins"][plant] = {c: margins["attitude"][c].margin for c in COMPENSATIONS}
@@ -346,9 +350,11 @@ def nominal_margins(
     quick: bool,
     rel_tol: float,
     log: Callable[[str], None],
+    seeds: dict[str, dict[str, Margin]] | None = None,
 ) -> dict[str, dict[str, Margin]]:
     """``[scaling][comp]`` margins on the scenario's helix: the Rust plant's batched searches
-    (N-E), or every search at once side by side (MuJoCo, :func:`.tilt_study.parallel_margins`)."""
+    (N-E), or every search at once side by side (MuJoCo, :func:`.tilt_study.parallel_margins`,
+    started around the N-E margins ``seeds`` when given)."""
     out: dict[str, dict[str, Margin]] = {sc: {} for sc in SCALINGS}
     if plant != "mujoco":
         for sc in SCALINGS:
@@ -364,7 +370,7 @@ def nominal_margins(
         lambda i, s: Job(loops[keys[i][1]], q0, helix, _scale(gains, keys[i][0], s)),
         len(keys),
         steps,
-        tilt_study.MUJOCO_BRACKET,
+        [tilt_study.seeded_bracket(seeds[sc][c].margin if seeds else None) for sc, c in keys],
         rel_tol,
         log,
     )

@@ -264,16 +264,18 @@ def mechanism_text(ctl: dict[str, Any]) -> str:
                 + "; ".join(f"{c} at tilt {r['tilt']:g} yaw {r['yaw']}: {_ending(r['nominal'])}" for c, r in unstable)
                 + "."
             )
+    motor = (ctl.get("scenario") or {}).get("motor")
+    if motor:
+        parts.append(
+            f"Both plants fly the same actuator: first-order motors, tau_m = {1e3 * motor['time_constant']:g} ms, with "
+            "the rotor-acceleration reaction on the N-E plant (MuJoCo's hinges always carry it); with ideal actuators "
+            "the N-E plant's rotors take their command at once while MuJoCo's servo steps them within a millisecond "
+            "and kicks the frame in yaw (the actuator table below)."
+        )
     if "ne" in mvt and "mujoco" in mvt:
         ne_rel = max(r["margin"] for r in mvt["ne"]["rel"])
         mj_rel = max(r["margin"] for r in mvt["mujoco"]["rel"])
-        parts.append(
-            f"The plants do not share the all-gain margin (largest r-E-L margin: N-E {ne_rel:.3g}, MuJoCo {mj_rel:.3g}), "
-            "so the agreement claim fails for a reason outside the compensation: the N-E plant's rotors take their "
-            "commanded speed instantly, MuJoCo's follow a servo whose rotor-speed steps react on the frame (Jr du; the "
-            "likely cause named in issue 10, not isolated here). First-order motors on both plants (issue 10) are the "
-            "shared actuator under which this claim becomes a test of the models."
-        )
+        parts.append(f"Largest r-E-L all-gain margin of the family: N-E {ne_rel:.3g}, MuJoCo {mj_rel:.3g}.")
     f3 = ctl.get("fig3")
     if f3:
         sc = f3["scenario"]
@@ -430,6 +432,88 @@ def _rotor_acceleration_section(ra: dict[str, Any], vehicle: dict[str, Any]) -> 
     return lines
 
 
+def actuator_text(am: dict[str, Any]) -> str:
+    """What the actuator margin table (issue 10) shows, stated from its numbers."""
+    rows, det = am["rows"], am.get("details", {})
+    ne_mj = "ne" in am["plants"] and "mujoco" in am["plants"]
+    parts = []
+    ideal, servo = rows.get("ideal", {}), rows.get("servo + Jr u_dot", {})
+    if ideal.get("ne") and servo.get("ne"):
+        parts.append(
+            f"On the N-E plant the rotor-acceleration torque changes nothing with ideal speeds ({ideal['ne']:.3g} -> "
+            f"{servo['ne']:.3g}): speeds held over a control period have u_dot = 0 within every step."
+        )
+    if ne_mj and ideal.get("mujoco") is not None and ideal.get("ne"):
+        d = det.get("ideal", {}).get("mujoco") or {}
+        how = ""
+        if d.get("status"):
+            how = f" (at the first unstable scale, {d['unstable_scale']:.3g}: {d['status'].replace('_', ' ')}"
+            if d.get("violation_time") is not None:
+                how += f" at {d['violation_time']:.2f} s"
+            if d.get("max_rotor_speed_deviation") is not None:
+                how += f", rotor speeds off their command by up to {d['max_rotor_speed_deviation']:.2g} (relative)"
+            how += ")"
+        parts.append(
+            f"MuJoCo's servo (a double pole at -1/h) turns every new command into a rotor-speed step within a few "
+            f"MuJoCo steps, and its reaction Jr du kicks the frame about body z: margin {ideal['mujoco']:.3g} against "
+            f"{ideal['ne']:.3g} on the N-E plant{how}."
+        )
+    motors = [k for k in rows if k.startswith("tau_m") and "lead" not in k]
+    if ne_mj and motors:
+        diffs = {k: abs(rows[k]["mujoco"] / rows[k]["ne"] - 1) for k in motors if rows[k]["ne"] and rows[k]["mujoco"]}
+        parts.append(
+            "With the same first-order motor on both plants the margins are "
+            + ", ".join(f"{k[9:]}: N-E {rows[k]['ne']:.3g} / MuJoCo {rows[k]['mujoco']:.3g}" for k in motors)
+            + (f" (at most {100 * max(diffs.values()):.0f}% apart)" if diffs else "")
+            + ": the servo step was the gap, and a slower motor lowers the margin on both plants (its lag adds phase "
+            "to the sampled attitude loop)."
+        )
+    leads = [k for k in rows if "lead" in k]
+    if leads:
+        cells = []
+        for k in leads:
+            base = rows.get(k.replace(" + lead", ""), {})
+            cells.append(
+                f"{k[9:].replace(' + lead', '')}: "
+                + ", ".join(
+                    f"{p} {base.get(p, float('nan')):.3g} -> {rows[k][p]:.3g}"
+                    for p in am["plants"]
+                    if rows[k][p] is not None
+                )
+            )
+        parts.append(
+            f"The controller's motor lead (motor_lead = {am.get('lead', float('nan')):g} tau_m: the motor model run on "
+            "the commands and inverted so that the motor follows the allocated speeds with that time constant) moves "
+            "the margins " + "; ".join(cells) + "."
+        )
+    return " ".join(parts)
+
+
+def _actuator_section(am: dict[str, Any]) -> list[str]:
+    plants = am["plants"]
+    lines = [
+        "",
+        "### Actuators: all-gain margin of r-E-L on the nominal helix (`actuator_margins`, issue 10)",
+        "",
+        f"Runs of {am['duration']:g} s, margins to {100 * am['rel_tol']:g}%; first-order motors on both plants with "
+        "the rotor-acceleration torque on the N-E plant (MuJoCo's hinges always have it).",
+        "",
+        "| actuators | " + " | ".join(f"margin ({p})" for p in plants) + " | how the first unstable scale fails |",
+        "|---|" + "---:|" * len(plants) + "---|",
+    ]
+    for label, row in am["rows"].items():
+        cells = ["-" if row[p] is None else f"{row[p]:.3g}" for p in plants]
+        how = []
+        for p in plants:
+            d = am.get("details", {}).get(label, {}).get(p) or {}
+            if d.get("status"):
+                t = d.get("violation_time")
+                how.append(f"{p}: {d['status'].replace('_', ' ')}" + (f" at {t:.2f} s" if t is not None else ""))
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {'; '.join(how)} |")
+    lines += ["", actuator_text(am)]
+    return lines
+
+
 def _control_section(ctl: dict[str, Any]) -> list[str]:
     lines = ["", "## Section 4.3: feedback linearization", ""]
     for key, what in (("margins", "all attitude gains scaled together"), ("margins_ki", "attitude Ki alone")):
@@ -497,6 +581,12 @@ def _control_section(ctl: dict[str, Any]) -> list[str]:
             )
     if mvt or cl:
         lines += ["", "**Why the section 4.3 claims pass or fail.** " + mechanism_text(ctl)]
+    reasons = [c for c in ctl.get("claims") or [] if c.get("why")]
+    if reasons:
+        lines += ["", "Each section 4.3 claim, by the mechanism measured:", ""]
+        lines += [f"- `{c['name']}` **{'PASS' if c['pass'] else 'FAIL'}**: {c['why']}" for c in reasons]
+    if ctl.get("actuator_margins"):
+        lines += _actuator_section(ctl["actuator_margins"])
     return lines
 
 

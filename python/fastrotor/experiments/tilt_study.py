@@ -23,9 +23,13 @@ parallel). MuJoCo: every search of the family at once, a log-bisection whose rou
 searches' trial scales side by side (:func:`fastrotor.control.run_together`, one
 :class:`~fastrotor.mujoco.MujocoPlantBatch`).
 
-**Same actuator on both plants.** The actuator is a property of the vehicle (today's ideal
-rotors; first-order motors when the vehicle carries one): both plants fly the one ``vehicle``
-passed in.
+**Same actuator on both plants.** The actuator is a property of the vehicle: both plants fly
+the one ``vehicle`` passed in. The experiment passes the scenario's vehicle with first-order
+motors (:data:`.closed_loop.SCENARIO_MOTOR`, tau_m = 30 ms), and the Rust plant then carries the
+rotor-acceleration reaction that MuJoCo's hinges have (:func:`.closed_loop.scenario_loop`); with
+ideal actuators the two plants would differ in the actuator itself (the N-E plant's speeds
+jump to each command, MuJoCo's servo steps them within a millisecond and kicks the frame in
+yaw), which is what issue 10's table measures.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, cast
 
 import numpy as np
 
@@ -74,6 +78,8 @@ FAMILY_MAX_TILT = 1.1
 #: the upper edge). As the Rust search (which starts at 1 and grows), it looks above the
 #: nominal gains only: on MuJoCo E-L and r-E-L are unstable again at an all-gain scale of 0.25.
 MUJOCO_BRACKET = (1.0, 64.0)
+#: A MuJoCo search seeded by the N-E plant's margin starts on ``[m / SEED_SPAN, m SEED_SPAN]``.
+SEED_SPAN = 1.25
 
 
 @dataclass(frozen=True)
@@ -135,52 +141,91 @@ def margins_ne(
     return out
 
 
+def seeded_bracket(seed: float | None, limits: tuple[float, float] = MUJOCO_BRACKET) -> tuple[float, float]:
+    """The first bracket of a MuJoCo search given the N-E plant's margin ``seed`` of the same
+    loop (same actuator; the plants agree within :data:`SEED_SPAN`, which the agreement claim
+    checks): ``seed / SEED_SPAN .. seed * SEED_SPAN`` within ``limits``; ``limits`` without a
+    seed (or for a seed of 0). Either way :func:`parallel_margins` verifies both edges and moves
+    the bracket until it holds the margin, so a seed only saves trial runs."""
+    lo, hi = limits
+    if seed is None or not math.isfinite(seed) or seed <= lo:
+        return limits
+    return max(lo, seed / SEED_SPAN), min(hi, seed * SEED_SPAN)
+
+
 def parallel_margins(
     jobs_at: Callable[[int, float], Job],
     count: int,
     steps: int,
-    bracket: tuple[float, float],
+    bracket: tuple[float, float] | Sequence[tuple[float, float]],
     rel_tol: float,
     log: Callable[[str], None] | None = None,
+    limits: tuple[float, float] = MUJOCO_BRACKET,
 ) -> list[dict[str, Any]]:
     """``count`` margin searches at once: search ``i`` at scale ``s`` flies ``jobs_at(i, s)``.
 
-    Round 0 flies both edges of ``bracket`` for every search; then each round flies the
-    geometric midpoint of every unresolved search's bracket, all side by side
-    (:func:`fastrotor.control.run_together`), until ``hi / lo - 1 <= rel_tol``. Returns per
-    search ``margin`` (the last stable scale; 0 if the lower edge is unstable), ``unstable``
-    (the first unstable one; ``inf`` if the upper edge is stable) and ``evaluations``."""
-    lo_s, hi_s = bracket
+    Round 0 flies both edges of each search's ``bracket`` (one for all, or one per search).
+    An unstable lower edge moves the bracket down (the edge becomes the upper one, the lower
+    one a factor 4 lower, never below ``limits[0]``: unstable there gives margin 0), a stable
+    upper edge moves it up (never above ``limits[1]``: stable there gives ``unstable = inf``).
+    Once the bracket holds the margin each round flies its geometric midpoint, every unresolved
+    search side by side (:func:`fastrotor.control.run_together`), until ``hi / lo - 1 <=
+    rel_tol``. Returns per search ``margin`` (the last stable scale; 0 if ``limits[0]`` is
+    unstable), ``unstable`` (the first unstable one above it; ``inf`` if ``limits[1]`` is stable),
+    ``evaluations`` and ``at_lower_edge`` (how the run at the lowest scale flown ended)."""
+    floor, ceil = limits
     say = log or (lambda _s: None)
-    first = run_together([jobs_at(i, s) for i in range(count) for s in (lo_s, hi_s)], steps=steps, record_every=None)
-    lo = [lo_s] * count
-    hi = [hi_s] * count
-    evals = [2] * count
-    done = [False] * count
-    for i in range(count):
-        lo_ok, hi_ok = first[2 * i].stable, first[2 * i + 1].stable
-        if not lo_ok:
-            lo[i], hi[i], done[i] = 0.0, lo_s, True
-        elif hi_ok:
-            lo[i], hi[i], done[i] = hi_s, math.inf, True
+    if isinstance(bracket[0], (int, float)):
+        one = cast("tuple[float, float]", bracket)
+        edges = [(float(one[0]), float(one[1]))] * count
+    else:
+        edges = [(float(a), float(b)) for a, b in cast("Sequence[tuple[float, float]]", bracket)]
+    if len(edges) != count:
+        raise ValueError(f"bracket must be one (lo, hi) or {count} of them, got {len(edges)}")
+    lo: list[float | None] = [None] * count  # largest scale known stable
+    hi: list[float | None] = [None] * count  # smallest scale known unstable
+    evals = [0] * count
+    lowest: dict[int, tuple[float, Any]] = {}
+    trials: dict[int, list[float]] = {i: [float(a), float(b)] for i, (a, b) in enumerate(edges)}
     rounds = 0
-    while True:
-        todo = [i for i in range(count) if not done[i] and hi[i] / lo[i] - 1 > rel_tol]
-        if not todo:
-            break
-        rounds += 1
-        mids = {i: math.sqrt(lo[i] * hi[i]) for i in todo}
+    while trials:
         tic = time.perf_counter()
-        res = run_together([jobs_at(i, mids[i]) for i in todo], steps=steps, record_every=None)
-        for i, r in zip(todo, res):
+        order = [(i, s) for i, ss in trials.items() for s in ss]
+        res = run_together([jobs_at(i, s) for i, s in order], steps=steps, record_every=None)
+        for (i, s), r in zip(order, res):
             evals[i] += 1
+            if i not in lowest or s < lowest[i][0]:
+                lowest[i] = (s, r)
             if r.stable:
-                lo[i] = mids[i]
+                known = lo[i]
+                lo[i] = s if known is None else max(known, s)
             else:
-                hi[i] = mids[i]
-        say(f"[mujoco] bisection round {rounds}: {len(todo)} searches in {time.perf_counter() - tic:.1f} s")
+                known = hi[i]
+                hi[i] = s if known is None else min(known, s)
+        if rounds:
+            say(f"[mujoco] bisection round {rounds}: {len(order)} runs in {time.perf_counter() - tic:.1f} s")
+        rounds += 1
+        trials = {}
+        for i in range(count):
+            li, hi_i = lo[i], hi[i]
+            if li is not None and hi_i is not None and hi_i < li:
+                li = lo[i] = None  # not monotone: search below the unstable scale
+            if li is None:  # no stable scale yet: below the lowest unstable one
+                assert hi_i is not None
+                if hi_i > floor:
+                    trials[i] = [max(floor, hi_i / 4.0)]
+            elif hi_i is None:  # no unstable scale yet: above the highest stable one
+                if li < ceil:
+                    trials[i] = [min(ceil, li * 4.0)]
+            elif hi_i / li - 1 > rel_tol:
+                trials[i] = [math.sqrt(li * hi_i)]
     return [
-        {"margin": lo[i], "unstable": hi[i], "evaluations": evals[i], "at_lower_edge": _status(first[2 * i])}
+        {
+            "margin": 0.0 if lo[i] is None else lo[i],
+            "unstable": math.inf if hi[i] is None else hi[i],
+            "evaluations": evals[i],
+            "at_lower_edge": {"scale": lowest[i][0], **_status(lowest[i][1])},
+        }
         for i in range(count)
     ]
 
@@ -200,18 +245,22 @@ def margins_mujoco(
     steps: int,
     rel_tol: float,
     log: Callable[[str], None] | None = None,
+    seeds: dict[str, list[dict[str, Any]]] | None = None,
 ) -> dict[str, list[dict[str, Any]]]:
     """``[comp]`` -> one row per member: the MuJoCo plant's margins, every search at once
-    (:func:`parallel_margins`), and how the nominal-gain run ended (``nominal``)."""
+    (:func:`parallel_margins`; started on brackets around the N-E plant's rows ``seeds`` when
+    given, :func:`seeded_bracket`), and how the nominal-gain run ended (``nominal``)."""
     loops = {c: _loop(vehicle, "mujoco", c) for c in COMPENSATIONS}
     starts = [start_state(vehicle, m.helix) for m in members]
     keys = [(c, k, sc) for c in COMPENSATIONS for k in range(len(members)) for sc in SCALINGS]
+    names = dict(zip(SCALINGS, ("margin", "margin_ki")))
+    brackets = [seeded_bracket(seeds[c][k][names[sc]] if seeds else None) for c, k, sc in keys]
 
     def jobs_at(i: int, s: float) -> Job:
         c, k, sc = keys[i]
         return Job(loops[c], starts[k], members[k].helix, _scale(gains, sc, s))
 
-    found = parallel_margins(jobs_at, len(keys), steps, MUJOCO_BRACKET, rel_tol, log)
+    found = parallel_margins(jobs_at, len(keys), steps, brackets, rel_tol, log)
     out: dict[str, list[dict[str, Any]]] = {c: [] for c in COMPENSATIONS}
     by_key = dict(zip(keys, found))
     for c in COMPENSATIONS:
@@ -223,9 +272,11 @@ def margins_mujoco(
                     "yaw": m.yaw,
                     "margin": by_key[(c, k, "attitude")]["margin"],
                     "margin_ki": by_key[(c, k, "ki")]["margin"],
-                    "nominal": by_key[(c, k, "attitude")]["at_lower_edge"],
+                    "lowest_run": by_key[(c, k, "attitude")]["at_lower_edge"],
                 }
             )
+            if out[c][-1]["lowest_run"]["scale"] == 1.0:
+                out[c][-1]["nominal"] = out[c][-1]["lowest_run"]
     return out
 
 
@@ -237,6 +288,7 @@ def settings(quick: bool) -> dict[str, Any]:
         "max_tilt": FAMILY_MAX_TILT,
         "duration": FAMILY_DURATION_QUICK if quick else FAMILY_DURATION,
         "mujoco_bracket": list(MUJOCO_BRACKET),
+        "mujoco_seed_span": SEED_SPAN,
         "rel_tol": {"ne": 2e-3 if quick else 1e-3, "mujoco": MUJOCO_REL_TOL_QUICK if quick else MUJOCO_REL_TOL},
     }
 
@@ -264,7 +316,13 @@ def margin_vs_tilt(
             out[plant] = margins_ne(vehicle, members, gains, steps, rel_tol=2e-3 if quick else 1e-3)
         else:
             out[plant] = margins_mujoco(
-                vehicle, members, gains, steps, rel_tol=MUJOCO_REL_TOL_QUICK if quick else MUJOCO_REL_TOL, log=log
+                vehicle,
+                members,
+                gains,
+                steps,
+                rel_tol=MUJOCO_REL_TOL_QUICK if quick else MUJOCO_REL_TOL,
+                log=log,
+                seeds=out.get("ne"),
             )
         wall[plant] = time.perf_counter() - tic
         say(f"[{plant}] margin vs tilt ({len(members)} helices) in {wall[plant]:.1f} s")
