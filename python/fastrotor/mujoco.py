@@ -713,6 +713,16 @@ class MujocoPlantBatch:
         self._bounds = (np.array([[m.speed_min] for m in motors]), np.array([[m.speed_max] for m in motors]))
         self._ideal = np.array([m.is_ideal for m in motors])
         self.data = [plant.data] + [mujoco.MjData(plant.model) for _ in range(size - 1)]
+        # Every copy's MuJoCo state (mjSTATE_FULLPHYSICS rows: time, qpos, qvel, act, ...). Without
+        # drag a sample of all copies is one mujoco.rollout call on these rows (the controls of
+        # each MuJoCo step given in advance: the motor does not depend on the frame's state);
+        # with drag (state-dependent forces every step) the copies step their own MjData.
+        m = plant.model
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._state = np.zeros((size, mujoco.mj_stateSize(m, self._spec)))
+        t_size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+        self._qpos_at = t_size
+        self._qvel_at = t_size + mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_QPOS)
         self._eta_prev: np.ndarray | None = None
         self._q: np.ndarray | None = None
         self.max_rotor_speed_deviation = np.zeros(size)
@@ -734,6 +744,7 @@ class MujocoPlantBatch:
             pl.data = d
             pl.reset(q0[i], u0[i])
             eta[i] = pl._eta_prev
+            mujoco.mj_getState(pl.model, d, self._state[i], self._spec)
         pl.data = self.data[0]
         self.motor_speed = None if self._ideal.all() else u0.copy()
         self._eta_prev = eta
@@ -747,9 +758,9 @@ class MujocoPlantBatch:
         pl = self.plant
         assert self._eta_prev is not None
         idx = np.arange(self.size) if idx is None else idx
-        a, v = pl._free_qpos, pl._free_dof
-        qpos = np.stack([self.data[i].qpos[a : a + 7] for i in idx])
-        qvel = np.stack([self.data[i].qvel[v : v + 6] for i in idx])
+        a, v = self._qpos_at + pl._free_qpos, self._qvel_at + pl._free_dof
+        qpos = self._state[idx, a : a + 7]
+        qvel = self._state[idx, v : v + 6]
         q = np.full((idx.size, 12), np.nan)
         ok = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
         if np.any(ok):
@@ -782,18 +793,14 @@ class MujocoPlantBatch:
         if u.shape != (self.size, pl.n_rotors):
             raise _invalid_shape("u", f"({self.size}, {pl.n_rotors})", u.shape)
         ua = pl._check_u("u", u[idx], (idx.size, pl.n_rotors))
-        m, nsub, dof = pl.model, pl.substeps, pl._hinge_dof
-        bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-        if self.motor_speed is not None or not pl._par.drag.is_zero:
-            target = self._advance_effects(idx, ua)
+        t_end = self._state[idx, 0] + pl.substeps * pl.timestep
+        if pl._par.drag.is_zero:
+            target = self._advance_rollout(idx, ua)
         else:
-            target = ua
-            ctrl = pl._ctrl(ua)
-            for k, i in enumerate(idx):
-                self.data[i].ctrl[:] = ctrl[k]
-                mujoco.mj_step(m, self.data[i], nstep=nsub)
-        speed = np.stack([self.data[i].qvel[dof] for i in idx]) * pl._par.spins
-        bad = np.array([self.data[i].warning[bad_qacc].number > 0 for i in idx], bool)
+            target = self._advance_effects(idx, ua)
+        speed = self._state[idx][:, self._qvel_at + pl._hinge_dof] * pl._par.spins
+        # MuJoCo resets a copy whose acceleration blew up (mjWARN_BADQACC): its time restarts.
+        bad = self._state[idx, 0] < t_end - 0.5 * pl.timestep
         dev = np.max(np.abs(speed - target) / np.maximum(target, _SPEED_FLOOR), axis=1)
         self.max_rotor_speed_deviation[idx] = np.maximum(self.max_rotor_speed_deviation[idx], dev)
         q = self._states(idx)
@@ -801,32 +808,61 @@ class MujocoPlantBatch:
         self._q[idx] = q
         return self._q.copy()
 
-    def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """:meth:`MujocoPlant._advance` for copies ``idx`` under commands ``u`` (len(idx), n):
-        the motor states of the copies stepped together per MuJoCo step, then each copy's
-        drag and step. Returns what the hinges track at the end (motor states, or ``u``)."""
+    def _controls(self, idx: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The controls (len(idx), substeps, 4 n) of copies ``idx`` under commands ``u``
+        (len(idx), n) over one sample, each MuJoCo step's from the step means of the motor
+        speeds (:func:`_motor_step`; the command itself for ideal copies), the motor states
+        advanced; and the step means of the speeds (len(idx), substeps, n)."""
         pl = self.plant
-        m = pl.model
+        nsub = pl.substeps
+        if self.motor_speed is None:
+            mean = np.repeat(u[:, None, :], nsub, axis=1)
+            return pl._ctrl_of_means(mean, mean * mean), mean
         ideal = self._ideal[idx, None]
         tau = np.where(ideal, 1.0, self._tau[idx])  # ideal copies: u itself, below
         lo, hi = self._bounds[0][idx], self._bounds[1][idx]
-        for _ in range(pl.substeps):
-            if self.motor_speed is None:
-                mean, mean_sq = u, u * u
-            else:
-                mean, mean_sq, speed = _motor_step(self.motor_speed[idx], u, tau, lo, hi, pl.timestep)
-                mean, mean_sq = np.where(ideal, u, mean), np.where(ideal, u * u, mean_sq)
-                self.motor_speed[idx] = np.where(ideal, u, speed)
-            ctrl = pl._ctrl_of_means(mean, mean_sq)
-            for k, i in enumerate(idx):
-                d = self.data[i]
-                d.ctrl[:] = ctrl[k]
-                if not pl._par.drag.is_zero:
-                    pl.data = d
-                    pl._apply_drag(mean[k])
-                mujoco.mj_step(m, d)
-        pl.data = self.data[0]
+        means, squares = np.empty((idx.size, nsub, u.shape[1])), np.empty((idx.size, nsub, u.shape[1]))
+        speed = self.motor_speed[idx]
+        for j in range(nsub):
+            mean, mean_sq, speed = _motor_step(speed, u, tau, lo, hi, pl.timestep)
+            means[:, j], squares[:, j] = np.where(ideal, u, mean), np.where(ideal, u * u, mean_sq)
+            speed = np.where(ideal, u, speed)
+        self.motor_speed[idx] = speed
+        return pl._ctrl_of_means(means, squares), means
+
+    def _target(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """What the hinges of copies ``idx`` track at the end of a sample: the motor states, or
+        the commands ``u``."""
         return u if self.motor_speed is None else self.motor_speed[idx]
+
+    def _advance_rollout(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of copies ``idx`` (no drag): one ``mujoco.rollout`` call over their state
+        rows with every MuJoCo step's controls (:meth:`_controls`)."""
+        from mujoco import rollout
+
+        pl = self.plant
+        ctrl, _ = self._controls(idx, u)
+        out, _ = rollout.rollout(pl.model, pl.data, self._state[idx], ctrl, nstep=pl.substeps)
+        self._state[idx] = out[:, -1]
+        return self._target(idx, u)
+
+    def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of copies ``idx`` with drag: each copy's MuJoCo steps on its own
+        ``MjData``, the drag (:meth:`MujocoPlant._apply_drag`) from its state at every step."""
+        pl = self.plant
+        m = pl.model
+        ctrl, means = self._controls(idx, u)
+        for k, i in enumerate(idx):
+            d = self.data[i]
+            mujoco.mj_setState(m, d, self._state[i], self._spec)
+            pl.data = d
+            for j in range(pl.substeps):
+                d.ctrl[:] = ctrl[k, j]
+                pl._apply_drag(means[k, j])
+                mujoco.mj_step(m, d)
+            mujoco.mj_getState(m, d, self._state[i], self._spec)
+        pl.data = self.data[0]
+        return self._target(idx, u)
 
 
 def _motor_step(

@@ -619,11 +619,12 @@ def _run_mujoco_together(
         active = np.array([not s.stopped for s in sessions])
         if not active.any():
             break
-        times = [s.time for s in sessions]
         q = batch.step(u, active)
+        finite = np.isfinite(q).all(axis=1)
         for i in np.flatnonzero(active):
-            if not np.all(np.isfinite(q[i])):
-                sessions[i].fail_non_finite(times[i])
+            if not finite[i]:
+                # the plant failed over the period that started at the session's time
+                sessions[i].fail_non_finite(sessions[i].time)
                 continue
             u[i] = sessions[i].update(q[i])
     return [

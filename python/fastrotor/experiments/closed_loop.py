@@ -190,6 +190,11 @@ def fig3_runs(
         "paper": PAPER_FIG3,
         "scenario": {"tilt": member.tilt, "rate": member.rate, "yaw": member.yaw, "chosen_on": chosen},
         "duration": steps * CONTROL_SCENARIO["dt"],
+        "actuator": (
+            "ideal actuators"
+            if vehicle.motor.is_ideal
+            else f"motors tau_m = {1e3 * vehicle.motor.time_constant:g} ms on both plants"
+        ),
         "plants": {},
     }
     rows_out: dict[str, Fig3Rows] = {}
@@ -256,7 +261,7 @@ def run_experiments(
         plants = [p for p in plants if p != "mujoco"]
     vehicle, helix, gains, q0, duration = scenario_objects(quick)
     steps = int(round(duration / CONTROL_SCENARIO["dt"]))
-    rel_tol = {"ne": 2e-3 if quick else 5e-4, "mujoco": 1e-2 if quick else 3e-3}
+    rel_tol = {"ne": 2e-3 if quick else 5e-4, "mujoco": 1e-2}
 
     res: dict[str, Any] = {
         "scenario": {

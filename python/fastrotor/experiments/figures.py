@@ -138,7 +138,8 @@ def fig3(fig3_rows: Fig3Rows, kind: str, plant: str, info: dict[str, Any], path:
         f"Fig. 3 on the {plant_name}: closed-loop {kind} error, E-L (left) / r-E-L (right) compensation\n"
         f"helix demanding tilt {sc['tilt']:g} rad (rate {sc['rate']:.3g} rad/s, yaw {sc['yaw']}), where the models "
         f"differ; Ki margins there: E-L {mg['el']:.4g}, r-E-L {mg['rel']:.4g}\n"
-        "rows: Ki levels placed as the paper's 8e3 / 15.5e3 / 16e3: both stable, between the margins, above both",
+        "rows: Ki levels placed as the paper's 8e3 / 15.5e3 / 16e3: both stable, between the margins, above both; "
+        + info.get("actuator", ""),
         fontsize=9.5,
     )
     fig.tight_layout()
@@ -187,10 +188,18 @@ def tracking_3d(runs: dict[str, dict[str, ClosedLoopResult]], path: Path) -> Non
     plt.close(fig)
 
 
-def margin_vs_tilt(mvt: dict[str, dict[str, list[dict[str, Any]]]], path: Path) -> None:
+def actuator_words(ctl: dict[str, Any] | None) -> str:
+    """The experiment's actuator in words, from ``results["control"]["scenario"]``."""
+    motor = ((ctl or {}).get("scenario") or {}).get("motor")
+    if not motor:
+        return "ideal actuators (N-E: instant rotor speeds; MuJoCo: its rotor servo)"
+    return f"first-order motors tau_m = {1e3 * motor['time_constant']:g} ms on both plants (Jr u_dot on N-E)"
+
+
+def margin_vs_tilt(mvt: dict[str, dict[str, list[dict[str, Any]]]], path: Path, actuator: str = "") -> None:
     """The stability margin against the demanded tilt: a panel per plant (columns) and scaling
     (rows: all attitude gains, Ki alone), a line per compensation (solid: yaw held, dashed: yaw
-    tangent)."""
+    tangent); ``actuator`` (words) goes into the title."""
     plt = _pyplot()
     plants = [p for p in mvt if mvt[p]]
     fig, axes = plt.subplots(2, len(plants), figsize=(6.0 * len(plants), 8.0), squeeze=False, sharex=True)
@@ -230,7 +239,8 @@ def margin_vs_tilt(mvt: dict[str, dict[str, list[dict[str, Any]]]], path: Path) 
             ax.legend(fontsize=7.5)
     fig.suptitle(
         "Stability margin against the demanded attitude (helices of radius 2 m, rate sqrt(g tan(tilt) / R));\n"
-        "x at 0.8: unstable already at the nominal gains (margin 0)",
+        + (f"{actuator}; " if actuator else "")
+        + "x at 0.8: unstable already at the nominal gains (margin 0)",
         fontsize=11,
     )
     fig.tight_layout()
@@ -243,7 +253,7 @@ def control_figures(out: Path, runs: ControlRuns, results: dict[str, Any] | None
     ``results``, the ``"control"`` part) the margin-vs-tilt figure."""
     names = []
     if results and results.get("margin_vs_tilt"):
-        margin_vs_tilt(results["margin_vs_tilt"], out / "margin_vs_tilt.png")
+        margin_vs_tilt(results["margin_vs_tilt"], out / "margin_vs_tilt.png", actuator_words(results))
         names.append("margin_vs_tilt.png")
     for plant, rows in runs.fig3.items():
         for kind in ("attitude", "position"):

@@ -68,8 +68,9 @@ YAWS_QUICK: tuple[Literal["held", "tangent"], ...] = ("held",)
 MUJOCO_REL_TOL = 2e-2
 MUJOCO_REL_TOL_QUICK = 5e-2
 #: Run length of each trajectory of the family, s (full run, quick): the scenario's 5 s
-#: transient and 7 s (quick 5 s) after it.
-FAMILY_DURATION = 12.0
+#: transient and 5 s after it (the failures the margins find come before 1 s, or as rotor
+#: saturation at the end of the transient).
+FAMILY_DURATION = 10.0
 FAMILY_DURATION_QUICK = 10.0
 #: The controller's tilt limit in the family, rad (above the largest demanded tilt).
 FAMILY_MAX_TILT = 1.1
