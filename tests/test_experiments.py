@@ -426,6 +426,19 @@ def test_results_json_has_the_documented_keys(quick_run):
         for comp, rows in mvt[plant].items():
             assert rows and all({"tilt", "rate", "yaw", "margin", "margin_ki"} <= set(r) for r in rows), (plant, comp)
             assert all(r["yaw"] in ("held", "tangent") and 0.05 <= r["tilt"] <= 0.8 for r in rows)
+    # Both plants fly the same first-order motors (issue 11) and the claims carry their reasons.
+    assert res["control"]["scenario"]["motor"]["time_constant"] == closed_loop.SCENARIO_MOTOR.time_constant
+    claims = res["control"]["claims"]
+    assert all({"claim", "pass", "numbers"} <= set(c) for c in claims)
+    assert all(c["why"].startswith(("Holds", "Fails")) for c in claims if c["name"].startswith("tilt_"))
+    # The actuator table of issue 10: every case on both plants, with how its first unstable scale fails.
+    from fastrotor.experiments.actuator_margins import CASES
+
+    am = res["control"]["actuator_margins"]
+    assert list(am["rows"]) == [c[0] for c in CASES]
+    for label, row in am["rows"].items():
+        assert set(row) == {"ne", "mujoco"} and all(v is not None and v >= 0 for v in row.values()), label
+        assert set(am["details"][label]) == {"ne", "mujoco"}
 
 
 def _report_table(report_md: str, heading: str) -> dict[str, list[str]]:
@@ -479,6 +492,11 @@ def test_report_numbers_match_results_json(quick_run):
             )
             assert f"| {plant} | {row['tilt']:g} | {row['rate']:.3g} | {row['yaw']} | {cells} |" in md
     assert "**Why the section 4.3 claims pass or fail.**" in md
+    for c in res["control"]["claims"]:
+        if c.get("why"):
+            assert f"- `{c['name']}` **{'PASS' if c['pass'] else 'FAIL'}**: {c['why']}" in md
+    for label, row in res["control"]["actuator_margins"]["rows"].items():
+        assert f"| {label} | {row['ne']:.3g} | {row['mujoco']:.3g} |" in md
 
 
 @pytest.mark.slow
