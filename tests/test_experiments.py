@@ -57,6 +57,29 @@ def test_fig3_scenario_is_where_the_models_differ_most():
     assert closed_loop.fig3_scenario(family) == ("mujoco", 1)
 
 
+@pytest.mark.parametrize("bracket", [(1.0, 64.0), (2.0, 3.0), (30.0, 40.0), (1.0, 1.5)])
+def test_parallel_margins_find_the_margin_from_any_bracket(bracket):
+    """The side-by-side bisection (on the Rust plant here: run_together flies its jobs one by
+    one) moves a bracket that misses the margin (below, above) until it holds it, and agrees
+    with ClosedLoop.margin."""
+    from fastrotor.control import Job
+    from fastrotor.control.loop import _scale
+    from fastrotor.experiments import tilt_study
+
+    vehicle, helix, gains, q0, _ = closed_loop.scenario_objects(True)
+    loop = closed_loop.scenario_loop(vehicle, "ne", "rel")
+    steps = loop.steps_for(7.0)
+    ref = loop.margin(q0, helix, gains, steps=steps, rel_tol=0.01)
+    (got,) = tilt_study.parallel_margins(
+        lambda i, s: Job(loop, q0, helix, _scale(gains, "attitude", s)), 1, steps, [bracket], 0.01
+    )
+    assert got["margin"] <= ref.unstable and got["unstable"] >= ref.margin
+    assert got["margin"] == pytest.approx(ref.margin, rel=0.02)
+    assert tilt_study.seeded_bracket(None) == tilt_study.MUJOCO_BRACKET
+    assert tilt_study.seeded_bracket(0.0) == tilt_study.MUJOCO_BRACKET
+    assert tilt_study.seeded_bracket(20.0) == (20.0 / tilt_study.SEED_SPAN, 20.0 * tilt_study.SEED_SPAN)
+
+
 def test_experiment_plants_are_checked():
     assert closed_loop.check_plants(["NE", "mujoco"]) == ["ne", "mujoco"]
     with pytest.raises(ValueError, match=r"plants\[1\].*'simscape'"):
@@ -403,6 +426,19 @@ def test_results_json_has_the_documented_keys(quick_run):
         for comp, rows in mvt[plant].items():
             assert rows and all({"tilt", "rate", "yaw", "margin", "margin_ki"} <= set(r) for r in rows), (plant, comp)
             assert all(r["yaw"] in ("held", "tangent") and 0.05 <= r["tilt"] <= 0.8 for r in rows)
+    # Both plants fly the same first-order motors (issue 11) and the claims carry their reasons.
+    assert res["control"]["scenario"]["motor"]["time_constant"] == closed_loop.SCENARIO_MOTOR.time_constant
+    claims = res["control"]["claims"]
+    assert all({"claim", "pass", "numbers"} <= set(c) for c in claims)
+    assert all(c["why"].startswith(("Holds", "Fails")) for c in claims if c["name"].startswith("tilt_"))
+    # The actuator table of issue 10: every case on both plants, with how its first unstable scale fails.
+    from fastrotor.experiments.actuator_margins import CASES
+
+    am = res["control"]["actuator_margins"]
+    assert list(am["rows"]) == [c[0] for c in CASES]
+    for label, row in am["rows"].items():
+        assert set(row) == {"ne", "mujoco"} and all(v is not None and v >= 0 for v in row.values()), label
+        assert set(am["details"][label]) == {"ne", "mujoco"}
 
 
 def _report_table(report_md: str, heading: str) -> dict[str, list[str]]:
@@ -456,6 +492,11 @@ def test_report_numbers_match_results_json(quick_run):
             )
             assert f"| {plant} | {row['tilt']:g} | {row['rate']:.3g} | {row['yaw']} | {cells} |" in md
     assert "**Why the section 4.3 claims pass or fail.**" in md
+    for c in res["control"]["claims"]:
+        if c.get("why"):
+            assert f"- `{c['name']}` **{'PASS' if c['pass'] else 'FAIL'}**: {c['why']}" in md
+    for label, row in res["control"]["actuator_margins"]["rows"].items():
+        assert f"| {label} | {row['ne']:.3g} | {row['mujoco']:.3g} |" in md
 
 
 @pytest.mark.slow

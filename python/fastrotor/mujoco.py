@@ -485,28 +485,27 @@ class MujocoPlant:
             d.ctrl[:] = self._ctrl(u)
             mujoco.mj_step(m, d, nstep=self.substeps)
             return
-        motor = self._par.motor
-        h = self.timestep
-        s, hinge, b = self._par.spins, self._par.hinges, self._par.k_drag
         for _ in range(self.substeps):
-            if motor.is_ideal:
+            if self.motor_speed is None:
                 mean, mean_sq = u, u * u
             else:
-                assert self.motor_speed is not None
-                # u_m(t) = c + d0 exp(-t / tau) over the step: its exact means.
-                c = np.clip(u, motor.speed_min, motor.speed_max)
-                tau = motor.time_constant
-                e = math.exp(-h / tau)
-                d0 = self.motor_speed - c
-                f1 = tau * (1.0 - e) / h
-                f2 = tau * (1.0 - e * e) / (2.0 * h)
-                mean = c + d0 * f1
-                mean_sq = c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2
-                self.motor_speed = c + d0 * e
-            d.ctrl[:] = np.concatenate([mean_sq, s * b * mean_sq, hinge * mean, hinge * mean])
+                mean, mean_sq, self.motor_speed = self._motor_step(self.motor_speed, u)
+            d.ctrl[:] = self._ctrl_of_means(mean, mean_sq)
             if not self._par.drag.is_zero:
                 self._apply_drag(mean)
             mujoco.mj_step(m, d)
+
+    def _motor_step(self, speed: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One MuJoCo step of the vehicle's first-order motor (:func:`_motor_step`)."""
+        m = self._par.motor
+        return _motor_step(speed, u, m.time_constant, m.speed_min, m.speed_max, self.timestep)
+
+    def _ctrl_of_means(self, mean: np.ndarray, mean_sq: np.ndarray) -> np.ndarray:
+        """Controls (..., 4 n) for a step whose rotor speeds have the means ``mean`` and
+        ``mean_sq`` (of ``u``, ``u^2``; ..., n): ``[u^2, s b u^2, h u, h u]`` with the means
+        (``h`` the hinges' spin directions, :class:`_Params`)."""
+        s, h, b = self._par.spins, self._par.hinges, self._par.k_drag
+        return np.concatenate([mean_sq, s * b * mean_sq, h * mean, h * mean], axis=-1)
 
     def _apply_drag(self, speeds: np.ndarray) -> None:
         """Drag of docs/design.md section 7 on the frame body (``qfrc_applied``), from the
@@ -702,20 +701,46 @@ class MujocoPlantBatch:
     over the batch, which is what makes a batch cheaper than ``size`` separate plants; each
     copy's angles are continuous since its reset, as in :class:`MujocoPlant`.
     ``max_rotor_speed_deviation`` (size,) is each copy's worst relative rotor-speed deviation
-    since the reset.
+    since the reset. With first-order motors or drag every copy carries them as
+    :meth:`MujocoPlant.step` does (the motor states ``motor_speed`` (size, n_rotors), stepped
+    for the whole batch at once); ``motors`` (one :class:`~fastrotor.Motor` per copy, default
+    the plant vehicle's) lets the copies differ in their motor (the MuJoCo model does not
+    depend on it).
     """
 
-    def __init__(self, plant: MujocoPlant, size: int) -> None:
+    def __init__(self, plant: MujocoPlant, size: int, motors: Any = None) -> None:
         if not isinstance(plant, MujocoPlant):
             raise TypeError(f"plant must be a fastrotor.mujoco.MujocoPlant, got {type(plant).__name__}")
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
             raise _invalid("size", "an integer >= 1", size)
         self.plant = plant
         self.size = size
+        if motors is None:
+            motors = [plant._par.motor] * size
+        motors = list(motors)
+        if len(motors) != size or not all(isinstance(m, Motor) for m in motors):
+            raise _invalid("motors", f"None or {size} fastrotor.Motor (one per copy)", motors)
+        #: Each copy's motor (default the plant vehicle's): copies may differ in their motor only.
+        self.motors = motors
+        self._tau = np.array([[m.time_constant] for m in motors])
+        self._bounds = (np.array([[m.speed_min] for m in motors]), np.array([[m.speed_max] for m in motors]))
+        self._ideal = np.array([m.is_ideal for m in motors])
         self.data = [plant.data] + [mujoco.MjData(plant.model) for _ in range(size - 1)]
+        # Every copy's MuJoCo state (mjSTATE_FULLPHYSICS rows: time, qpos, qvel, act, ...). Without
+        # drag a sample of all copies is one mujoco.rollout call on these rows (the controls of
+        # each MuJoCo step given in advance: the motor does not depend on the frame's state);
+        # with drag (state-dependent forces every step) the copies step their own MjData.
+        m = plant.model
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._state = np.zeros((size, mujoco.mj_stateSize(m, self._spec)))
+        t_size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+        self._qpos_at = t_size
+        self._qvel_at = t_size + mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_QPOS)
         self._eta_prev: np.ndarray | None = None
         self._q: np.ndarray | None = None
         self.max_rotor_speed_deviation = np.zeros(size)
+        #: The motor states ``u_m`` (size, n_rotors), rad/s (with a first-order motor; else None).
+        self.motor_speed: np.ndarray | None = None
 
     def reset(self, q0: Any, u0: Any) -> np.ndarray:
         """Set copy ``i`` to ``q0[i]`` (size, 12) with rotors at ``u0[i]`` (size, n_rotors);
@@ -732,7 +757,9 @@ class MujocoPlantBatch:
             pl.data = d
             pl.reset(q0[i], u0[i])
             eta[i] = pl._eta_prev
+            mujoco.mj_getState(pl.model, d, self._state[i], self._spec)
         pl.data = self.data[0]
+        self.motor_speed = None if self._ideal.all() else u0.copy()
         self._eta_prev = eta
         self.max_rotor_speed_deviation = np.zeros(self.size)
         self._q = self._states()
@@ -744,9 +771,9 @@ class MujocoPlantBatch:
         pl = self.plant
         assert self._eta_prev is not None
         idx = np.arange(self.size) if idx is None else idx
-        a, v = pl._free_qpos, pl._free_dof
-        qpos = np.stack([self.data[i].qpos[a : a + 7] for i in idx])
-        qvel = np.stack([self.data[i].qvel[v : v + 6] for i in idx])
+        a, v = self._qpos_at + pl._free_qpos, self._qvel_at + pl._free_dof
+        qpos = self._state[idx, a : a + 7]
+        qvel = self._state[idx, v : v + 6]
         q = np.full((idx.size, 12), np.nan)
         ok = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
         if np.any(ok):
@@ -779,24 +806,92 @@ class MujocoPlantBatch:
         if u.shape != (self.size, pl.n_rotors):
             raise _invalid_shape("u", f"({self.size}, {pl.n_rotors})", u.shape)
         ua = pl._check_u("u", u[idx], (idx.size, pl.n_rotors))
-        ctrl = pl._ctrl(ua)
-        m, nsub, dof = pl.model, pl.substeps, pl._hinge_dof
-        speed = np.empty_like(ua)
-        bad = np.zeros(idx.size, bool)
-        bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-        for k, i in enumerate(idx):
-            d = self.data[i]
-            d.ctrl[:] = ctrl[k]
-            mujoco.mj_step(m, d, nstep=nsub)
-            speed[k] = d.qvel[dof]
-            bad[k] = d.warning[bad_qacc].number > 0
-        speed *= pl._par.hinges
-        dev = np.max(np.abs(speed - ua) / np.maximum(ua, _SPEED_FLOOR), axis=1)
+        t_end = self._state[idx, 0] + pl.substeps * pl.timestep
+        if pl._par.drag.is_zero:
+            target = self._advance_rollout(idx, ua)
+        else:
+            target = self._advance_effects(idx, ua)
+        speed = self._state[idx][:, self._qvel_at + pl._hinge_dof] * pl._par.hinges
+        # MuJoCo resets a copy whose acceleration blew up (mjWARN_BADQACC): its time restarts.
+        bad = self._state[idx, 0] < t_end - 0.5 * pl.timestep
+        dev = np.max(np.abs(speed - target) / np.maximum(target, _SPEED_FLOOR), axis=1)
         self.max_rotor_speed_deviation[idx] = np.maximum(self.max_rotor_speed_deviation[idx], dev)
         q = self._states(idx)
         q[bad] = np.nan
         self._q[idx] = q
         return self._q.copy()
+
+    def _controls(self, idx: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The controls (len(idx), substeps, 4 n) of copies ``idx`` under commands ``u``
+        (len(idx), n) over one sample, each MuJoCo step's from the step means of the motor
+        speeds (:func:`_motor_step`; the command itself for ideal copies), the motor states
+        advanced; and the step means of the speeds (len(idx), substeps, n)."""
+        pl = self.plant
+        nsub = pl.substeps
+        if self.motor_speed is None:
+            mean = np.repeat(u[:, None, :], nsub, axis=1)
+            return pl._ctrl_of_means(mean, mean * mean), mean
+        ideal = self._ideal[idx, None]
+        tau = np.where(ideal, 1.0, self._tau[idx])  # ideal copies: u itself, below
+        lo, hi = self._bounds[0][idx], self._bounds[1][idx]
+        means, squares = np.empty((idx.size, nsub, u.shape[1])), np.empty((idx.size, nsub, u.shape[1]))
+        speed = self.motor_speed[idx]
+        for j in range(nsub):
+            mean, mean_sq, speed = _motor_step(speed, u, tau, lo, hi, pl.timestep)
+            means[:, j], squares[:, j] = np.where(ideal, u, mean), np.where(ideal, u * u, mean_sq)
+            speed = np.where(ideal, u, speed)
+        self.motor_speed[idx] = speed
+        return pl._ctrl_of_means(means, squares), means
+
+    def _target(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """What the hinges of copies ``idx`` track at the end of a sample: the motor states, or
+        the commands ``u``."""
+        return u if self.motor_speed is None else self.motor_speed[idx]
+
+    def _advance_rollout(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of copies ``idx`` (no drag): one ``mujoco.rollout`` call over their state
+        rows with every MuJoCo step's controls (:meth:`_controls`)."""
+        from mujoco import rollout
+
+        pl = self.plant
+        ctrl, _ = self._controls(idx, u)
+        out, _ = rollout.rollout(pl.model, pl.data, self._state[idx], ctrl, nstep=pl.substeps)
+        self._state[idx] = out[:, -1]
+        return self._target(idx, u)
+
+    def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of copies ``idx`` with drag: each copy's MuJoCo steps on its own
+        ``MjData``, the drag (:meth:`MujocoPlant._apply_drag`) from its state at every step."""
+        pl = self.plant
+        m = pl.model
+        ctrl, means = self._controls(idx, u)
+        for k, i in enumerate(idx):
+            d = self.data[i]
+            mujoco.mj_setState(m, d, self._state[i], self._spec)
+            pl.data = d
+            for j in range(pl.substeps):
+                d.ctrl[:] = ctrl[k, j]
+                pl._apply_drag(means[k, j])
+                mujoco.mj_step(m, d)
+            mujoco.mj_getState(m, d, self._state[i], self._spec)
+        pl.data = self.data[0]
+        return self._target(idx, u)
+
+
+def _motor_step(
+    speed: np.ndarray, u: np.ndarray, tau: Any, speed_min: Any, speed_max: Any, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One MuJoCo step ``h`` of first-order motors from the motor states ``speed`` (..., n)
+    under the held commands ``u`` (..., n), time constants ``tau`` (> 0) and bounds broadcasting
+    against them: ``u_m(t) = c + d0 exp(-t / tau)``, ``c = clamp(u, u_min, u_max)``,
+    ``d0 = speed - c``; returns the exact step means of ``u_m`` and ``u_m^2`` and the motor
+    states at the step's end."""
+    c = np.clip(u, speed_min, speed_max)
+    e = np.exp(-h / np.asarray(tau, dtype=float))
+    d0 = speed - c
+    f1 = tau * (1.0 - e) / h
+    f2 = tau * (1.0 - e * e) / (2.0 * h)
+    return c + d0 * f1, c * c + 2.0 * c * d0 * f1 + d0 * d0 * f2, c + d0 * e
 
 
 def _rotation_of_quaternion(quat: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks, _core
-from ..vehicle import Vehicle
+from ..vehicle import Motor, Vehicle
 from .gains import Gains, _choice, _vector
 from .references import _Reference, _reference
 
@@ -192,6 +192,12 @@ class ClosedLoop:
         position error. With r-E-L on a Rust plant and the control period going to zero the loop
         is exactly ``eta_ddot = Kp e + Ki int(e) + Kd e_dot`` at every attitude, stable iff
         ``ki < kp kd`` per axis (Routh-Hurwitz).
+    motor_lead : ``None`` (default) or a time constant ``tau_l`` s > 0, for a vehicle with a
+        first-order motor: the lead on the command. The controller runs the motor model on its
+        own commands and commands ``c = u_hat + K (u_des - u_hat)``, ``K = (1 - exp(-T / tau_l))
+        / (1 - exp(-T / tau_m))``, so that at the samples the motor follows the allocated speeds
+        ``u_des`` with time constant ``tau_l`` instead of ``tau_m`` (the lead-lag
+        ``(1 + tau_m s) / (1 + tau_l s)``); clipped commands count as saturated rotors.
     """
 
     def __init__(
@@ -213,6 +219,7 @@ class ClosedLoop:
         transient: float = 5.0,
         criterion: Criterion | None = None,
         attitude_hold: Any = None,
+        motor_lead: float | None = None,
     ) -> None:
         if not isinstance(vehicle, Vehicle):
             raise TypeError(f"vehicle must be a fastrotor.Vehicle, got {type(vehicle).__name__}")
@@ -250,7 +257,9 @@ class ClosedLoop:
             gyroscopic=self.gyroscopic_compensation,
             anti_windup=self.anti_windup,
             attitude_hold=None if self.attitude_hold is None else tuple(self.attitude_hold.tolist()),
+            motor_lead=None if motor_lead is None else _checks.real("motor_lead", motor_lead),
         )
+        self.motor_lead: float | None = self._controller.motor_lead
         self.compensation: str = self._controller.compensation
         self.speed_limits: tuple[float, float] = self._controller.speed_limits
         config = self._config(_checks.string("scheme", scheme), _checks.string("sequence", sequence), criterion)
@@ -307,6 +316,7 @@ class ClosedLoop:
             transient=self.transient,
             criterion=self.criterion,
             attitude_hold=self.attitude_hold,
+            motor_lead=self.motor_lead,
         )
         kw.update(changes)
         return ClosedLoop(self.vehicle, **kw)
@@ -489,7 +499,7 @@ class ClosedLoop:
         sess = self.session(q0, ref, gains, steps=steps, record_every=record_every, criterion=crit)
         periods = steps // self.control_every
         u = sess.update(q0)
-        q = plant.reset(q0, u)
+        q = plant.reset(q0, self._plant_start(u))
         bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         for _ in range(periods):
             if sess.stopped:
@@ -505,6 +515,15 @@ class ClosedLoop:
                 break
             u = sess.update(q)
         return sess.result(extra={"max_rotor_speed_deviation": float(plant.max_rotor_speed_deviation)})
+
+    def _plant_start(self, first: np.ndarray) -> np.ndarray:
+        """The rotor speeds a MuJoCo run starts from, as the Rust plants do: the first command
+        (ideal actuators), or with a first-order motor the controller's start, the hover speeds
+        (``allocate(m g, 0)``), from which the motor then follows the first command."""
+        if self.vehicle.motor.is_ideal:
+            return first
+        weight = self.vehicle.mass * self.vehicle.gravity
+        return allocate(self.vehicle, weight, np.zeros(3), speed_limits=self.speed_limits)[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -539,8 +558,9 @@ def run_together(
     :class:`~fastrotor.mujoco.MujocoPlantBatch` (one control update per job and one plant
     sample per still-running job each period; a job stops at its criterion's violation), so
     the Python overhead of a period and the state conversions are shared by the batch. The
-    MuJoCo jobs must share the vehicle, the plant step, the control period and the sequence
-    (their compensation, gains, references, starts and attitude holds may differ).
+    MuJoCo jobs must share the vehicle apart from its motor, the plant step, the control period
+    and the sequence (their motors, compensation, gains, references, starts, attitude holds and
+    motor leads may differ).
     """
     if isinstance(jobs, Job) or not isinstance(jobs, Iterable):
         raise TypeError(f"jobs must be a sequence of fastrotor.control.Job, got {type(jobs).__name__}")
@@ -558,18 +578,15 @@ def run_together(
             out[i] = j.loop.run(j.q0, j.reference, j.gains, steps=n, record_every=record_every, criterion=criterion)
     if mj:
         first = jobs[mj[0]].loop
+
+        def plant_of(lp: ClosedLoop) -> tuple[Any, ...]:
+            return (lp.vehicle.replace(motor=Motor()).to_dict(), lp.dt, lp.control_every, lp.sequence)
+
         for i in mj:
-            lp = jobs[i].loop
-            same = (lp.vehicle.to_dict(), lp.dt, lp.control_every, lp.sequence) == (
-                first.vehicle.to_dict(),
-                first.dt,
-                first.control_every,
-                first.sequence,
-            )
-            if not same:
+            if plant_of(jobs[i].loop) != plant_of(first):
                 raise ValueError(
-                    f"jobs[{i}] must share the vehicle, dt, control_every and sequence of jobs[{mj[0]}] "
-                    "to fly side by side on MuJoCo"
+                    f"jobs[{i}] must share the vehicle (apart from its motor), dt, control_every and sequence of "
+                    f"jobs[{mj[0]}] to fly side by side on MuJoCo"
                 )
         results = _run_mujoco_together([jobs[i] for i in mj], n, record_every, criterion)
         for i, r in zip(mj, results):
@@ -583,7 +600,7 @@ def _run_mujoco_together(
     from ..mujoco import MujocoPlantBatch
 
     loop = jobs[0].loop
-    batch = MujocoPlantBatch(loop._mujoco_plant(), len(jobs))
+    batch = MujocoPlantBatch(loop._mujoco_plant(), len(jobs), motors=[j.loop.vehicle.motor for j in jobs])
     sessions = [
         j.loop.session(
             j.q0,
@@ -597,16 +614,17 @@ def _run_mujoco_together(
     ]
     q0 = np.stack([j.q0 for j in jobs])
     u = np.stack([s.update(q0[i]) for i, s in enumerate(sessions)])
-    batch.reset(q0, u)
+    batch.reset(q0, np.stack([j.loop._plant_start(u[i]) for i, j in enumerate(jobs)]))
     for _ in range(steps // loop.control_every):
         active = np.array([not s.stopped for s in sessions])
         if not active.any():
             break
-        times = [s.time for s in sessions]
         q = batch.step(u, active)
+        finite = np.isfinite(q).all(axis=1)
         for i in np.flatnonzero(active):
-            if not np.all(np.isfinite(q[i])):
-                sessions[i].fail_non_finite(times[i])
+            if not finite[i]:
+                # the plant failed over the period that started at the session's time
+                sessions[i].fail_non_finite(sessions[i].time)
                 continue
             u[i] = sessions[i].update(q[i])
     return [
