@@ -245,7 +245,8 @@ pub(crate) fn values(slots: Vec<AtomicU64>) -> Vec<f64> {
 
 impl super::Simulator {
     /// The reference path of a cost rollout for trajectory `b`: its samples (this trajectory's
-    /// only) through [`Simulator::rollout_into`](super::Simulator::rollout_into), summed by
+    /// only) on the reference path (`reference_into`: a cost rollout runs there only when the
+    /// simulator's kernel is the reference), summed by
     /// [`QuadraticCost::of_samples`]; the final state into `last` (12 values).
     pub(super) fn rollout_cost_into<I: crate::input::RotorInput>(
         &self,
@@ -264,7 +265,7 @@ impl super::Simulator {
             ..self.clone()
         };
         let mut samples = super::memory::zeroed(1, all.samples(steps)?)?;
-        let result = all.rollout_into(q0, input, steps, b, &mut samples);
+        let result = all.reference_into(q0, input, steps, b, &mut samples);
         let dt = self.config.dt;
         let value = match result {
             Ok(()) => sink
