@@ -32,7 +32,7 @@ def design(veh: fr.Vehicle, model: str, dt: float) -> fr.control.LQR:
     """The discrete LQR about hover, designed on ``model``."""
     t = fr.trim(veh, model=model)
     q_weight = np.array([4.0] * 3 + [2.0] * 3 + [1.0] * 3 + [0.2] * 3)
-    r_weight = np.full(veh.n_rotors, 1.0 / veh.hover_speed() ** 2)
+    r_weight = np.full(veh.n_rotors, 1.0 / veh.hover_speed ** 2)
     return fr.control.lqr(fr.Simulator(veh, model=model, scheme="ode4", dt=dt), t.q, t.rotor_speeds, q_weight, r_weight, dt=dt)
 
 
@@ -49,7 +49,7 @@ def step_response(times: np.ndarray, x: np.ndarray, target: float) -> tuple[floa
 def fly_ne(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarray, steps: int, dt: float) -> np.ndarray:
     """Closed loop on the N-E plant, batched: ``q0`` (B, 12) -> states (steps + 1, B, 12)."""
     plant = fr.Simulator(veh, model="ne", scheme="ode4", dt=dt).stepper(q0)
-    u_max = 2.0 * veh.hover_speed()
+    u_max = 2.0 * veh.hover_speed
     out = np.empty((steps + 1,) + q0.shape)
     out[0] = q0
     for k in range(steps):
@@ -65,7 +65,7 @@ def fly_mujoco(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.nd
 
     plant = MujocoPlant(veh, dt=dt, substeps=4)
     q = plant.reset(q0, ctrl.u_trim)
-    u_max = 2.0 * veh.hover_speed()
+    u_max = 2.0 * veh.hover_speed
     out = [q]
     for _ in range(steps):
         q = plant.step(np.clip(ctrl(q - ref + ctrl.z_trim), 0.0, u_max))
@@ -84,7 +84,7 @@ def main() -> None:
     dt = args.dt
     steps = int(round(args.seconds / dt))
     gains = {m: design(veh, m, dt) for m in MODELS}
-    print(f"paper vehicle, hover {veh.hover_speed():.2f} rad/s; discrete LQR at dt = {dt} s (ode4 step Jacobian)")
+    print(f"paper vehicle, hover {veh.hover_speed:.2f} rad/s; discrete LQR at dt = {dt} s (ode4 step Jacobian)")
     for m in MODELS:
         diff = np.abs(gains[m].K - gains["ne"].K).max() / np.abs(gains["ne"].K).max()
         print(f"  {m:>3}: max |K - K_ne| / max |K_ne| = {diff:.1e}, slowest closed-loop |z| = {np.abs(gains[m].eigenvalues).max():.4f}")

@@ -30,7 +30,8 @@ def f64_map(sim: fr.Simulator, step: bool, z: np.ndarray, u: np.ndarray, wind: n
     if not step:
         out = sim.derivative(q, u, rotor_speeds=speeds, wind=wind)
         return np.concatenate(out) if motor else np.asarray(out)
-    res = sim.rollout(q, u[None, :], steps=1, rotor_speeds0=speeds, wind=wind, return_rotor_speeds=motor)
+    calm = not wind.any()
+    res = sim.rollout(q, u[None, :], steps=1, rotor_speeds0=speeds, wind=None if calm else wind, return_rotor_speeds=motor)
     if motor:
         traj, us = res
         return np.concatenate([traj[1], us[1]])
@@ -70,8 +71,8 @@ def test_matches_central_differences(model: str, effects: bool) -> None:
         sim = fr.Simulator(veh, model=model, scheme=scheme, sequence=sequence)
         q = rng.uniform(-0.8, 0.8, 12)
         q[4] = (np.pi / 2 if sequence == "zxz" else 0.0) + rng.uniform(-1.0, 1.0)
-        u = veh.hover_speed() * rng.uniform(0.85, 1.15, 4)
-        speeds = veh.hover_speed() * rng.uniform(0.85, 1.15, 4) if effects else None
+        u = veh.hover_speed * rng.uniform(0.85, 1.15, 4)
+        speeds = veh.hover_speed * rng.uniform(0.85, 1.15, 4) if effects else None
         wind = np.array([1.0, -0.5, 0.2]) if effects else np.zeros(3)
         z = q if speeds is None else np.concatenate([q, speeds])
         a, b = sim.jacobian(q, u, rotor_speeds=speeds, wind=wind)
@@ -101,7 +102,7 @@ def test_batched_over_leading_axes_with_broadcasting() -> None:
 
 def test_el_and_rel_coincide_at_hover() -> None:
     veh = fr.Vehicle.preset("paper")
-    u = np.full(4, veh.hover_speed())
+    u = np.full(4, veh.hover_speed)
     a_el, b_el = fr.Simulator(veh, model="el").jacobian(np.zeros(12), u)
     a_rel, b_rel = fr.Simulator(veh, model="rel").jacobian(np.zeros(12), u)
     np.testing.assert_allclose(a_el, a_rel, rtol=0, atol=1e-13)

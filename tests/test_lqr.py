@@ -30,7 +30,7 @@ def test_lqr_recovers_from_a_tilt_on_the_ne_plant(model: str, dt: float | None) 
     # Flown on N-E from 0.3 rad of roll and pitch and 1 m off: back to hover.
     plant = fr.Simulator(veh, model="ne").stepper(np.array([[1.0, -1.0, 0.5, 0.3, -0.3, 0.2] + [0.0] * 6]))
     for _ in range(800):
-        plant.step(np.clip(ctrl(plant.q), 0.0, 2 * veh.hover_speed()))
+        plant.step(np.clip(ctrl(plant.q), 0.0, 2 * veh.hover_speed))
     assert np.abs(plant.q[0]).max() < 1e-3, plant.q
 
 

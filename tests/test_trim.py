@@ -32,7 +32,7 @@ def test_trim_is_steady(model: str, velocity: tuple[float, ...], yaw_rate: float
 def test_hover_is_the_hover_speed_and_forward_flight_tilts() -> None:
     veh = fr.Vehicle.preset("paper")
     hover = fr.trim(veh)
-    np.testing.assert_allclose(hover.rotor_speeds, veh.hover_speed(), rtol=1e-12)
+    np.testing.assert_allclose(hover.rotor_speeds, veh.hover_speed, rtol=1e-12)
     np.testing.assert_array_equal(hover.q, np.zeros(12))
     fast = fr.trim(veh.replace(drag=DRAG), velocity=(5.0, 0.0, 0.0))
     assert fast.q[4] > 0.01  # pitched forward against the drag
