@@ -32,8 +32,10 @@ def design(veh: fr.Vehicle, model: str, dt: float) -> fr.control.LQR:
     """The discrete LQR about hover, designed on ``model``."""
     t = fr.trim(veh, model=model)
     q_weight = np.array([4.0] * 3 + [2.0] * 3 + [1.0] * 3 + [0.2] * 3)
-    r_weight = np.full(veh.n_rotors, 1.0 / veh.hover_speed ** 2)
-    return fr.control.lqr(fr.Simulator(veh, model=model, scheme="ode4", dt=dt), t.q, t.rotor_speeds, q_weight, r_weight, dt=dt)
+    r_weight = np.full(veh.n_rotors, 1.0 / veh.hover_speed**2)
+    return fr.control.lqr(
+        fr.Simulator(veh, model=model, scheme="ode4", dt=dt), t.q, t.rotor_speeds, q_weight, r_weight, dt=dt
+    )
 
 
 def step_response(times: np.ndarray, x: np.ndarray, target: float) -> tuple[float, float]:
@@ -41,7 +43,11 @@ def step_response(times: np.ndarray, x: np.ndarray, target: float) -> tuple[floa
     span = target - x[0]
     err = np.abs(x - target)
     outside = np.nonzero(err > 0.02 * abs(span))[0]
-    settle = times[outside[-1] + 1] if outside.size and outside[-1] + 1 < times.size else (times[0] if not outside.size else np.inf)
+    settle = (
+        times[outside[-1] + 1]
+        if outside.size and outside[-1] + 1 < times.size
+        else (times[0] if not outside.size else np.inf)
+    )
     over = max(0.0, float(np.max((x - target) * np.sign(span)))) / abs(span) * 100.0
     return float(settle), over
 
@@ -60,7 +66,9 @@ def fly_ne(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarra
     return out
 
 
-def fly_mujoco(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarray, steps: int, dt: float) -> np.ndarray:
+def fly_mujoco(
+    veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarray, steps: int, dt: float
+) -> np.ndarray:
     from fastrotor.mujoco import MujocoPlant
 
     plant = MujocoPlant(veh, dt=dt, substeps=4)
@@ -87,7 +95,9 @@ def main() -> None:
     print(f"paper vehicle, hover {veh.hover_speed:.2f} rad/s; discrete LQR at dt = {dt} s (ode4 step Jacobian)")
     for m in MODELS:
         diff = np.abs(gains[m].K - gains["ne"].K).max() / np.abs(gains["ne"].K).max()
-        print(f"  {m:>3}: max |K - K_ne| / max |K_ne| = {diff:.1e}, slowest closed-loop |z| = {np.abs(gains[m].eigenvalues).max():.4f}")
+        print(
+            f"  {m:>3}: max |K - K_ne| / max |K_ne| = {diff:.1e}, slowest closed-loop |z| = {np.abs(gains[m].eigenvalues).max():.4f}"
+        )
 
     print("\n1 m step in x, y, z from hover (2 % settling time, overshoot):")
     ref = np.zeros(12)
@@ -97,7 +107,9 @@ def main() -> None:
         q = fly_ne(veh, gains[m], np.zeros((1, 12)), ref, steps, dt)[:, 0]
         cells = [step_response(times, q[:, i], 1.0) for i in range(3)]
         line = ", ".join(f"{'xyz'[i]} {s:.2f} s / {o:.1f} %" for i, (s, o) in enumerate(cells))
-        print(f"  N-E plant, LQR on {m:>3}: {line}; hover held: |q| = {np.abs(fly_ne(veh, gains[m], np.zeros((1, 12)), np.zeros(12), 100, dt)[-1]).max():.1e}")
+        print(
+            f"  N-E plant, LQR on {m:>3}: {line}; hover held: |q| = {np.abs(fly_ne(veh, gains[m], np.zeros((1, 12)), np.zeros(12), 100, dt)[-1]).max():.1e}"
+        )
     try:
         for m in ("rel",):
             q = fly_mujoco(veh, gains[m], np.zeros(12), ref, steps, dt)
@@ -107,7 +119,9 @@ def main() -> None:
     except ImportError:
         print("  (MuJoCo not installed: pip install 'fastrotor[mujoco]')")
 
-    print(f"\nregion of attraction on the N-E plant: {args.grid}x{args.grid} initial (roll, pitch) in +-{args.max_tilt} deg, {args.seconds} s")
+    print(
+        f"\nregion of attraction on the N-E plant: {args.grid}x{args.grid} initial (roll, pitch) in +-{args.max_tilt} deg, {args.seconds} s"
+    )
     tilts = np.deg2rad(np.linspace(-args.max_tilt, args.max_tilt, args.grid))
     roll, pitch = np.meshgrid(tilts, tilts, indexing="ij")
     q0 = np.zeros((roll.size, 12))
@@ -118,7 +132,11 @@ def main() -> None:
         q = fly_ne(veh, gains[m], q0, np.zeros(12), steps, dt)
         wall = time.perf_counter() - start
         end = q[-1]
-        ok = np.isfinite(end).all(axis=1) & (np.abs(end[:, 0:3]).max(axis=1) < 0.05) & (np.abs(end[:, 3:6]).max(axis=1) < 0.01)
+        ok = (
+            np.isfinite(end).all(axis=1)
+            & (np.abs(end[:, 0:3]).max(axis=1) < 0.05)
+            & (np.abs(end[:, 3:6]).max(axis=1) < 0.01)
+        )
         fail = tilt[~ok]
         largest = np.rad2deg(tilt[ok].max())
         smallest_fail = np.rad2deg(fail.min()) if fail.size else float("nan")

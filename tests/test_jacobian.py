@@ -31,7 +31,9 @@ def f64_map(sim: fr.Simulator, step: bool, z: np.ndarray, u: np.ndarray, wind: n
         out = sim.derivative(q, u, rotor_speeds=speeds, wind=wind)
         return np.concatenate(out) if motor else np.asarray(out)
     calm = not wind.any()
-    res = sim.rollout(q, u[None, :], steps=1, rotor_speeds0=speeds, wind=None if calm else wind, return_rotor_speeds=motor)
+    res = sim.rollout(
+        q, u[None, :], steps=1, rotor_speeds0=speeds, wind=None if calm else wind, return_rotor_speeds=motor
+    )
     if motor:
         traj, us = res
         return np.concatenate([traj[1], us[1]])
@@ -110,7 +112,10 @@ def test_el_and_rel_coincide_at_hover() -> None:
     # Tilted they part: the eta_ddot rows of B differ by J_R^-1 (I - W^T) dM/du.
     q = np.zeros(12)
     q[3:5] = (0.4, -0.2)
-    assert np.abs(fr.Simulator(veh, model="el").jacobian(q, u)[1] - fr.Simulator(veh, model="rel").jacobian(q, u)[1]).max() > 1e-3
+    assert (
+        np.abs(fr.Simulator(veh, model="el").jacobian(q, u)[1] - fr.Simulator(veh, model="rel").jacobian(q, u)[1]).max()
+        > 1e-3
+    )
 
 
 def test_bad_input_names_the_argument() -> None:

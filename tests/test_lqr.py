@@ -25,8 +25,10 @@ def test_lqr_recovers_from_a_tilt_on_the_ne_plant(model: str, dt: float | None) 
     # Riccati: the residual of the equation it solves.
     a, b, s, k = ctrl.A, ctrl.B, ctrl.S, ctrl.K
     if dt is None:
-        res = a.T @ s + s @ a - s @ b @ np.linalg.solve(np.diag(np.full(4, 1e-4)), b.T @ s) + Q
-        assert np.abs(res).max() < 1e-6 * np.abs(s).max()
+        res = a.T @ s + s @ a - s @ b @ k + Q
+    else:
+        res = a.T @ s @ a - a.T @ s @ b @ k - s + Q
+    assert np.abs(res).max() < 1e-6 * np.abs(s).max()
     # Flown on N-E from 0.3 rad of roll and pitch and 1 m off: back to hover.
     plant = fr.Simulator(veh, model="ne").stepper(np.array([[1.0, -1.0, 0.5, 0.3, -0.3, 0.2] + [0.0] * 6]))
     for _ in range(800):

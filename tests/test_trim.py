@@ -13,7 +13,8 @@ DRAG = fr.Drag(linear=(0.05, 0.05, 0.08), parasitic=(0.02, 0.02, 0.03), rotor=(2
 
 @pytest.mark.parametrize("model", ["ne", "el", "rel"])
 @pytest.mark.parametrize(
-    ("velocity", "yaw_rate"), [((0.0, 0.0, 0.0), 0.0), ((0.0, 0.0, 1.5), 0.0), ((4.0, -1.0, 0.0), 0.0), ((3.0, 0.0, 0.0), 0.4)]
+    ("velocity", "yaw_rate"),
+    [((0.0, 0.0, 0.0), 0.0), ((0.0, 0.0, 1.5), 0.0), ((4.0, -1.0, 0.0), 0.0), ((3.0, 0.0, 0.0), 0.4)],
 )
 def test_trim_is_steady(model: str, velocity: tuple[float, ...], yaw_rate: float) -> None:
     veh = fr.Vehicle.preset("paper").replace(drag=DRAG)

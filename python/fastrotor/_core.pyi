@@ -35,6 +35,8 @@ __all__ = [
     "SimConfig",
     "Simulator",
     "Stepper",
+    "linearize",
+    "trim",
     "rotation_matrix",
     "w_matrix",
     "w_partials",
