@@ -13,7 +13,8 @@ DRAG = fr.Drag(linear=(0.05, 0.05, 0.08), parasitic=(0.02, 0.02, 0.03), rotor=(2
 
 @pytest.mark.parametrize("model", ["ne", "el", "rel"])
 @pytest.mark.parametrize(
-    ("velocity", "yaw_rate"), [((0.0, 0.0, 0.0), 0.0), ((0.0, 0.0, 1.5), 0.0), ((4.0, -1.0, 0.0), 0.0), ((3.0, 0.0, 0.0), 0.4)]
+    ("velocity", "yaw_rate"),
+    [((0.0, 0.0, 0.0), 0.0), ((0.0, 0.0, 1.5), 0.0), ((4.0, -1.0, 0.0), 0.0), ((3.0, 0.0, 0.0), 0.4)],
 )
 def test_trim_is_steady(model: str, velocity: tuple[float, ...], yaw_rate: float) -> None:
     veh = fr.Vehicle.preset("paper").replace(drag=DRAG)
@@ -32,7 +33,7 @@ def test_trim_is_steady(model: str, velocity: tuple[float, ...], yaw_rate: float
 def test_hover_is_the_hover_speed_and_forward_flight_tilts() -> None:
     veh = fr.Vehicle.preset("paper")
     hover = fr.trim(veh)
-    np.testing.assert_allclose(hover.rotor_speeds, veh.hover_speed(), rtol=1e-12)
+    np.testing.assert_allclose(hover.rotor_speeds, veh.hover_speed, rtol=1e-12)
     np.testing.assert_array_equal(hover.q, np.zeros(12))
     fast = fr.trim(veh.replace(drag=DRAG), velocity=(5.0, 0.0, 0.0))
     assert fast.q[4] > 0.01  # pitched forward against the drag
