@@ -142,7 +142,10 @@ fn rel_equals_ne_under_the_unsigned_gyroscopic_sum() {
             }
         }
     }
-    assert!(counted >= 40, "only {counted} vehicles with counter-rotating rotors");
+    assert!(
+        counted >= 40,
+        "only {counted} vehicles with counter-rotating rotors"
+    );
     assert!(
         worst <= RTOL,
         "unsigned: worst N-E vs r-E-L block error {worst:e}"

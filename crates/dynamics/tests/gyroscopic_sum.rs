@@ -31,7 +31,10 @@ fn names_parse_and_signed_is_the_default() {
         assert_eq!(g.name().to_uppercase().parse::<GyroscopicSum>().unwrap(), g);
     }
     let err = "absolute".parse::<GyroscopicSum>().unwrap_err().to_string();
-    assert!(err.contains("gyroscopic_sum") && err.contains("absolute"), "{err}");
+    assert!(
+        err.contains("gyroscopic_sum") && err.contains("absolute"),
+        "{err}"
+    );
     assert_eq!(GyroscopicSum::default(), GyroscopicSum::Signed);
     for name in Vehicle::PRESETS {
         assert_eq!(
@@ -186,7 +189,10 @@ fn fast_kernels_and_fleets_carry_the_switch() {
                 .rollout_batch_vehicles(vs, &q0, &held, steps, Some(2))
                 .unwrap();
             let ok: Vec<bool> = outcomes.iter().map(|o| o.is_ok()).collect();
-            assert!(ok.iter().filter(|&&x| x).count() >= batch - 2, "{model} {k:?}: {outcomes:?}");
+            assert!(
+                ok.iter().filter(|&&x| x).count() >= batch - 2,
+                "{model} {k:?}: {outcomes:?}"
+            );
             (q, ok)
         };
         let (reference, ok) = run(Kernel::Reference, &vehicles);
@@ -198,7 +204,10 @@ fn fast_kernels_and_fleets_carry_the_switch() {
                 .zip(&signed[s])
                 .map(|(x, y)| (x - y).abs())
                 .fold(0.0, f64::max);
-            assert!(diff > 1e-9, "{model}: unsigned trajectory {b} equals its signed twin");
+            assert!(
+                diff > 1e-9,
+                "{model}: unsigned trajectory {b} equals its signed twin"
+            );
         }
         for &k in &kernels {
             let (q, ok_k) = run(k, &vehicles);
@@ -224,7 +233,10 @@ fn fast_kernels_and_fleets_carry_the_switch() {
                         .zip(y)
                         .map(|(a, c)| (a - c).abs())
                         .fold(0.0, f64::max);
-                    assert!(err <= 1e-11 * scale, "{model} {k:?} trajectory {b}: {err:e}");
+                    assert!(
+                        err <= 1e-11 * scale,
+                        "{model} {k:?} trajectory {b}: {err:e}"
+                    );
                 }
             }
         }

@@ -6,7 +6,9 @@
 //! Python code that needs one outside a constructor (the MuJoCo plant, the MuJoCo margin).
 
 use fastrotor_dynamics::control::{Compensation, GainScaling};
-use fastrotor_dynamics::{layout, EulerSequence, GyroscopicSum, Kernel, ModelKind, Scheme, Vehicle};
+use fastrotor_dynamics::{
+    layout, EulerSequence, GyroscopicSum, Kernel, ModelKind, Scheme, Vehicle,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
