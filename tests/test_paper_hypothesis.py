@@ -127,7 +127,11 @@ def test_quick_run_computes_both_variants():
     for v, r in out.items():
         assert set(r) == KEYS
         assert set(r["model_vs_model"]) == {"0.01", "0.001"}
-        assert set(r["multibody"]) == {"0.01"}  # --quick: MuJoCo at 10 ms only
+        # --quick: MuJoCo at 10 ms only; a fit MuJoCo cannot build (the signed one: its rotors hold more
+        # inertia than the vehicle) has no multibody cells and says why.
+        buildable = fits[v]["multibody_error"] is None
+        assert set(r["multibody"]) == ({"0.01"} if buildable else set())
+        assert set(fits[v]["multibody_rotor_acceleration"]) == set(r["multibody"])
         assert r["vehicle"]["gyroscopic_sum"] == v
         for dt, tab in PUBLISHED["model_vs_model"].items():
             for m, blocks in tab.items():
@@ -141,5 +145,6 @@ def test_quick_run_computes_both_variants():
         f = fits[v]
         assert f["search"] == ph.SEARCH["quick"][0] and f["wall_time_s"] > 0
         assert set(f["moved"]) == set(f["values"]) == set(f["start"])
+    assert fits["unsigned"]["multibody_error"] is None
     # The hypothesis' direction: the unsigned sum fits Table 1 better than the signed one.
     assert fits["unsigned"]["worst_table1_ratio"] < fits["signed"]["worst_table1_ratio"]
