@@ -216,5 +216,79 @@ fn rollout_effects(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, derivative, step, rollout, rollout_effects);
+/// The cost of a step, compute-bound (`Record::Final`, B = 1024, `ode4`, the best kernel): the
+/// paper's models as today (`ideal`) and with every effect of [`rollout_effects`] on
+/// (`effects`), side by side. The goal: effects at most 1.3x the ideal step.
+fn step_cost(c: &mut Criterion) {
+    let (steps, batch) = (200, 1024);
+    let mut group = c.benchmark_group("step_cost_final_b1024");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(300));
+    group.throughput(Throughput::Elements((batch * steps) as u64));
+    let with_effects = Vehicle {
+        motor: Motor {
+            time_constant: 0.03,
+            speed_min: 0.0,
+            speed_max: 900.0,
+        },
+        drag: Drag {
+            linear: [0.25, 0.25, 0.25],
+            parasitic: [0.01, 0.01, 0.02],
+            rotor: [2e-4, 1e-4],
+        },
+        ..Vehicle::paper()
+    };
+    let wind = [Wind::Sinusoid {
+        offset: [2.0, -1.0, 0.0],
+        amplitude: [1.0, 0.5, 0.2],
+        omega: [0.7, 1.3, 2.1],
+        phase: [0.0, 0.5, 1.0],
+    }];
+    let q0 = random_states(batch);
+    let input = Shared(Sinusoid::paper());
+    for model in ModelKind::EVERY {
+        for (name, vehicle, winds) in [
+            ("ideal", Vehicle::paper(), &[][..]),
+            ("effects", with_effects.clone(), &wind[..]),
+        ] {
+            let sim = Simulator::new(
+                vehicle,
+                SimConfig {
+                    model,
+                    scheme: Scheme::Ode4,
+                    dt: 0.01,
+                    record: Record::Final,
+                    ..SimConfig::default()
+                },
+            )
+            .unwrap();
+            let extras = BatchExtras {
+                rotor_speeds0: None,
+                winds,
+            };
+            let mut q = vec![0.0; batch * 12];
+            let id = format!("{}/{}", sim.kernel().name(), model.name());
+            group.bench_function(BenchmarkId::new(id, name), |b| {
+                b.iter(|| {
+                    sim.rollout_batch_with_into(
+                        None, &q0, &input, steps, &extras, None, &mut q, None,
+                    )
+                    .unwrap()
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    derivative,
+    step,
+    rollout,
+    rollout_effects,
+    step_cost
+);
 criterion_main!(benches);
