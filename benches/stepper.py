@@ -12,7 +12,8 @@
    the same kernel: the default (fast) one and the reference path. Goal at B = 4096: the
    stepper at least 70 % of the rollout.
 
-Best of several repeats; the machine and load average are printed.
+Best of several repeats, by wall clock or (``--clock cpu``) by this process's CPU time, which a
+machine shared with other jobs disturbs less; the machine and load average are printed.
 """
 
 from __future__ import annotations
@@ -51,12 +52,18 @@ def machine() -> dict[str, Any]:
     }
 
 
+#: "wall" (time.perf_counter) or "cpu" (time.process_time: this process's CPU time over all its
+#: threads, which a machine shared with other jobs disturbs less than wall time).
+CLOCK = "wall"
+
+
 def best(fn: Callable[[], None], repeats: int) -> float:
+    clock = time.process_time if CLOCK == "cpu" else time.perf_counter
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return min(times)
 
 
@@ -119,13 +126,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer calls and repeats")
     ap.add_argument("--json", help="write the numbers here")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="time by wall clock or process CPU time")
     args = ap.parse_args()
+    global CLOCK
+    CLOCK = args.clock
     calls, repeats, steps = (5_000, 3, 20) if args.quick else (50_000, 7, 100)
     info = machine()
     print(
         f"machine: {info['cpu']}, {info['cores']} cores, fast kernel {info['fast_kernel']}, load {info['load_average']}"
     )
-    report: dict[str, Any] = {"machine": info, "call_cost_us": {}, "throughput": {}}
+    report: dict[str, Any] = {"machine": info, "clock": CLOCK, "call_cost_us": {}, "throughput": {}}
+    print(f"clock: {CLOCK}")
     print("\nB = 1, one ode3 step per call (us per call):")
     for model in ("ne", "rel", "ne-quat"):
         c = call_cost(model, calls, repeats)
