@@ -17,5 +17,11 @@ def test_slower_motors_shrink_the_ne_margin():
     assert m["servo + Jr u_dot"] == pytest.approx(m["ideal"], rel=0.06)
     assert m["ideal"] > 20.0
     assert m["tau_m = 20 ms"] < m["ideal"] and m["tau_m = 70 ms"] < 0.7 * m["tau_m = 20 ms"]
+    # The motor lead changes what the loop sees (its rows differ from the plain motor's), and
+    # every finite margin comes with how its first unstable scale fails.
+    for tau in ("20", "40"):
+        assert m[f"tau_m = {tau} ms + lead"] != pytest.approx(m[f"tau_m = {tau} ms"], rel=0.06)
+    for label, d in res["details"].items():
+        assert d["ne"]["status"] in ("attitude_limit", "saturated", "non_finite", "singularity"), label
     table = format_table(res)
     assert table.count("\n") == 2 + len(CASES) and "| tau_m = 40 ms |" in table
