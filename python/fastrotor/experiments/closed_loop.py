@@ -339,7 +339,9 @@ def run_experiments(
     say(f"margin vs tilt in {time.perf_counter() - tic_family:.1f} s")
     from .actuator_margins import actuator_margin_table
 
-    res["actuator_margins"] = actuator_margin_table(quick=quick, plants=tuple(plants), log=say)
+    # The table's own setting (10 s runs, 2 %) in full runs too: it compares actuators on the
+    # nominal helix, where every failure it finds comes before 8 s.
+    res["actuator_margins"] = actuator_margin_table(quick=True, plants=tuple(plants), log=say)
     res["wall_time_s"] = time.perf_counter() - tic
     return res, runs
 
