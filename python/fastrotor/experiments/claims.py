@@ -335,7 +335,8 @@ def _agreement_claim(mvt: dict[str, Any]) -> Claim:
     for comp in mvt["ne"]:
         for a, b in zip(mvt["ne"][comp], mvt["mujoco"][comp]):
             for key in SCALING_WORDS:
-                d = abs(b[key] - a[key]) / a[key] if a[key] > 0 else math.inf
+                # equal margins agree (both 0: unstable at the nominal gains on both plants)
+                d = 0.0 if b[key] == a[key] else abs(b[key] - a[key]) / a[key] if a[key] > 0 else math.inf
                 diffs.append(d)
                 if not worst or d > worst["difference"]:
                     worst = {
@@ -351,7 +352,7 @@ def _agreement_claim(mvt: dict[str, Any]) -> Claim:
     by_comp = {}
     for comp in mvt["ne"]:
         pairs = [(a[k], b[k]) for a, b in zip(mvt["ne"][comp], mvt["mujoco"][comp]) for k in SCALING_WORDS]
-        by_comp[comp] = sum(abs(b - a) <= PLANT_AGREEMENT * a for a, b in pairs if a > 0)
+        by_comp[comp] = sum(abs(b - a) <= PLANT_AGREEMENT * a for a, b in pairs)
     why = (
         f"{'Holds' if within == len(diffs) else 'Fails'}: both plants fly the same first-order motors (and the "
         "rotor-acceleration reaction), so they differ only in how the rigid body is integrated (N-E in Rust, "
