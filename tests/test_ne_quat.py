@@ -77,7 +77,8 @@ def test_ne_quat_runs_on_the_fast_kernels():
         for kernel in FAST:
             got = fr.Simulator(veh, model="ne-quat", scheme="ode4", kernel=kernel).rollout(q0, u, 80, **kwargs)
             for g, r in zip(got if kwargs else (got,), ref if kwargs else (ref,)):
-                np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-9)
+                # Rounding only, amplified near pitch 90 deg where eta_dot grows as 1 / distance.
+                np.testing.assert_allclose(g, r, rtol=1e-7, atol=1e-9)
             first = got[0] if kwargs else got
             assert np.isfinite(first).all() and first[0, -1, 4] > math.pi / 2
             if previous is not None:
