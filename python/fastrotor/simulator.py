@@ -194,7 +194,7 @@ class VehicleBatch:
         if spins.ndim != 2 or spins.shape[0] != b:
             raise _checks.shape_error("vehicles.spins", f"({b}, n_rotors)", spins)
         n = spins.shape[1]
-        shapes = {"inertia": (b, 3, 3), "positions": (b, n, 3)}
+        shapes: dict[str, tuple[int, ...]] = {"inertia": (b, 3, 3), "positions": (b, n, 3)}
         shapes.update({f: (b,) + tail for f, (tail, _) in _EFFECT_FIELDS.items()})
         for f in _FLEET_FIELDS:
             arr = _checks.floats(f"vehicles.{f}", getattr(self, f))
@@ -312,9 +312,13 @@ class VehicleBatch:
                 speed_max=float(self.motor_speed_max[b]),
             ),
             drag=Drag(
-                linear=tuple(float(x) for x in self.drag_linear[b]),
-                parasitic=tuple(float(x) for x in self.drag_parasitic[b]),
-                rotor=tuple(float(x) for x in self.drag_rotor[b]),
+                linear=(float(self.drag_linear[b, 0]), float(self.drag_linear[b, 1]), float(self.drag_linear[b, 2])),
+                parasitic=(
+                    float(self.drag_parasitic[b, 0]),
+                    float(self.drag_parasitic[b, 1]),
+                    float(self.drag_parasitic[b, 2]),
+                ),
+                rotor=(float(self.drag_rotor[b, 0]), float(self.drag_rotor[b, 1])),
             ),
         )
 
