@@ -347,21 +347,27 @@ def quick_run(tmp_path_factory):
 
 
 #: The claims a quick run passes: every claim outside section 4.3, and of section 4.3 those the
-#: measured mechanism makes robust (E-L's inversion off by W^T at a tilt, r-E-L exact): on the
-#: N-E plant the all-gain family claims and E-L's falling Ki margin, and the continuous-time
-#: limit. The others (the N-E Ki-alone margin of the sampled cascade, MuJoCo's servo-limited
-#: margins, the plants' agreement, the nominal helix) are reported, not asserted.
-#: A quick run flies the held-yaw helices only.
+#: measured mechanism makes robust: with the same 30 ms motors on both plants, E-L's inversion off
+#: by W^T makes E-L unstable at the nominal gains on the 0.8 rad held-yaw helix on both plants
+#: (margin 0, all gains and Ki alone) while r-E-L stays stable, and the continuous-time limit.
+#: The others (r-E-L's all-gain margin, which moves with the tilt like `none`'s, -8.5 % on N-E in
+#: the full run; the tangent-yaw claims; the plants' agreement; the nominal helix, where the three
+#: compensations are within 3 %) are reported, not asserted. A quick run flies held yaw only.
 SECTION43 = {c for c in EVERY_CLAIM if c.startswith(("tilt_", "control_margin_", "continuous_limit_"))}
 QUICK_SECTION43 = {c for c in SECTION43 if not c.endswith("_tangent")}
-QUICK_PASSES = (EVERY_CLAIM - SECTION43) | {
-    "tilt_rel_flat_ne_margin_held",
-    "tilt_el_falls_ne_margin_held",
-    "tilt_rel_over_el_ne_margin_held",
-    "tilt_el_falls_ne_margin_ki_held",
-    "continuous_limit_rel_is_routh_hurwitz",
-    "continuous_limit_el_moves_with_tilt",
-}
+QUICK_PASSES = (
+    (EVERY_CLAIM - SECTION43)
+    | {
+        f"tilt_{kind}_{plant}_{key}_held"
+        for kind in ("el_falls", "rel_over_el")
+        for plant in ("ne", "mujoco")
+        for key in ("margin", "margin_ki")
+    }
+    | {
+        "continuous_limit_rel_is_routh_hurwitz",
+        "continuous_limit_el_moves_with_tilt",
+    }
+)
 
 
 @pytest.mark.slow
