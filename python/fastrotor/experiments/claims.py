@@ -269,6 +269,13 @@ def _why_tilt(kind: str, passed: bool, fam: dict[str, list[dict[str, Any]]], key
             f"From {lo:g} to {hi:g} rad they part ({moves}): r-E-L's exact inversion keeps what E-L's W^T error "
             "(and none's missing Coriolis terms) lose as the attitude tilts."
         )
+    if kind == "flat" and "none" in ch and math.isfinite(ch["rel"] - ch["none"]):
+        if abs(ch["rel"] - ch["none"]) <= TILT_FLAT:
+            cause += (
+                f" r-E-L's own change ({100 * ch['rel']:+.0f}%) is none's ({100 * ch['none']:+.0f}%): a limit it shares "
+                "with the compensation that ignores the Coriolis terms (rotor headroom of the tilted helix), not its "
+                "inversion."
+            )
     ends = [f"{c} {e}" for c in ("el", "rel", "none") if (e := _nominal_ending(fam, c, yaw, hi)) and c in curves]
     if ends:
         cause += f" At {hi:g} rad the nominal-gain run itself fails for " + ", ".join(ends) + " (margin 0)."
