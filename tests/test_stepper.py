@@ -175,3 +175,15 @@ def test_reset_with_vehicles_replaces_the_masked_ones():
     b.step(np.full((3, 4), HOVER), 5)
     np.testing.assert_array_equal(a.q[1], b.q[1])
     assert a.q[1, 2] < -1e-3  # the heavier one sinks
+
+
+@pytest.mark.parametrize("preset", ["crazyflie", "hummingbird"])
+def test_stepper_refuses_vehicles_with_effects_by_name(preset: str) -> None:
+    # The stepper carries no motors or drag: it must refuse them, not fly them as ideal.
+    veh = fr.Vehicle.preset(preset)
+    sim = fr.Simulator(veh, model="ne", dt=0.002)
+    with pytest.raises(ValueError, match=r"vehicle\.motor\.time_constant"):
+        sim.stepper(np.zeros((2, 12)))
+    plain = fr.Simulator(fr.Vehicle.preset("paper"), model="ne", dt=0.002)
+    with pytest.raises(ValueError, match=r"vehicles\[1\]\.motor\.time_constant"):
+        plain.stepper(np.zeros((2, 12)), vehicles=[fr.Vehicle.preset("paper"), veh])

@@ -164,14 +164,39 @@ enum Engine {
     Lanes(Box<LaneStepper>, Kernel),
 }
 
+/// The stepper carries none of the effects of docs/design.md section 7 yet: a vehicle with a
+/// first-order motor or drag is refused by name (`name` its argument) rather than flown
+/// without them (rollouts carry every effect).
+fn check_no_effects(name: &str, v: &Vehicle) -> Result<()> {
+    if !v.motor.is_ideal() {
+        return Err(Error::invalid(
+            format!("{name}.motor.time_constant"),
+            "0: the stepper has ideal motors only (rollouts carry first-order motors)",
+            v.motor.time_constant,
+        ));
+    }
+    if !v.drag.is_zero() {
+        return Err(Error::invalid(
+            format!("{name}.drag"),
+            "no drag: the stepper carries none yet (rollouts do)",
+            format!("{:?}", v.drag),
+        ));
+    }
+    Ok(())
+}
+
 impl Simulator {
     /// A [`Stepper`] of `q0.len()` trajectories from `q0`, flying this simulator's vehicle or,
     /// with `vehicles`, `vehicles[b]` for trajectory `b` (validated as in
     /// [`Simulator::rollout_batch_vehicles`]). `q0` must be finite.
     pub fn stepper(&self, q0: &[State], vehicles: Option<&[Vehicle]>) -> Result<Stepper> {
+        check_no_effects("vehicle", self.vehicle())?;
         let fleet = match vehicles {
             None => None,
             Some(v) => {
+                for (b, v) in v.iter().enumerate() {
+                    check_no_effects(&format!("vehicles[{b}]"), v)?;
+                }
                 let bodies = self.fleet_bodies(v, q0.len())?;
                 Some(
                     bodies
@@ -396,6 +421,7 @@ impl Stepper {
                 other => other,
             };
             v.validate().map_err(named)?;
+            check_no_effects(&format!("vehicles[{b}]"), v)?;
             if v.n_rotors() != n {
                 return Err(Error::invalid(
                     format!("vehicles[{b}].rotors"),
