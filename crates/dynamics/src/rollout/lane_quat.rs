@@ -157,6 +157,9 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
     let mut x = [[L::splat(0.0); D]; GROUP];
     // Per task trajectory: the previous step's angles, from which the next are continued.
     let mut hints = vec![Vector3::zeros(); count];
+    // Per task trajectory: its cost so far (with `job.cost`), summed lane by lane in the order
+    // of the other kernels (`task.rs`): each sample's state term, then the step's input term.
+    let mut costs = vec![0.0f64; if job.cost.is_some() { count } else { 0 }];
     for c in 0..chunks {
         let mut lanes = [[0.0; 8]; NATIVE];
         for l in 0..w {
@@ -174,6 +177,10 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
             match crate::rollout::check_finite(q0.as_slice(), job.first + b, 0, job.dt) {
                 Ok(()) => {
                     alive[c] |= 1 << l;
+                    if let Some(sink) = job.cost {
+                        let q: [f64; 12] = std::array::from_fn(|i| q0[i]);
+                        costs[local] += sink.cost.state(0, job.steps, &q);
+                    }
                     if job.record.keeps(0, job.steps) {
                         out.write_q0(local, q0);
                         if motor_rows > 0 {
@@ -251,6 +258,10 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                     let native = QuatState::from_fn(|i, _| cols[i][l]);
                     let q = model.q_from_native(&native, &hints[local]);
                     hints[local] = q.fixed_rows::<3>(3).into_owned();
+                    if let Some(sink) = job.cost {
+                        let q: [f64; 12] = std::array::from_fn(|i| q[i]);
+                        costs[local] += sink.cost.state(k, job.steps, &q);
+                    }
                     if keep {
                         let o = local * out.per + slot * 12;
                         out.samples[o..o + 12].copy_from_slice(q.as_slice());
@@ -268,6 +279,14 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
             }
             if !same_drive && !motor {
                 speeds.mix(&vehicles[c], drives);
+            }
+            if let Some(sink) = job.cost {
+                let u: Vec<[f64; 8]> = (0..n_rotors)
+                    .map(|r| speeds.command(0, r).to_array())
+                    .collect();
+                for l in (0..w).filter(|&l| alive[c] & (1 << l) != 0) {
+                    costs[c * w + l] += sink.cost.input(|r| u[r][l]);
+                }
             }
             if FX && !same_wind {
                 winds[c].at(&wind_nodes, k, times, &mut wind);
@@ -325,6 +344,12 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
         }
         if !any_alive {
             break;
+        }
+    }
+    if let Some(sink) = job.cost {
+        for (local, cost) in costs.into_iter().enumerate() {
+            let ok = out.outcomes[local].is_ok();
+            sink.put(first + local, if ok { cost } else { f64::NAN });
         }
     }
 }
