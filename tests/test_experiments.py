@@ -354,9 +354,13 @@ def quick_run(tmp_path_factory):
 #: the full run; the tangent-yaw claims; the plants' agreement; the nominal helix, where the three
 #: compensations are within 3 %) are reported, not asserted. A quick run flies held yaw only.
 SECTION43 = {c for c in EVERY_CLAIM if c.startswith(("tilt_", "control_margin_", "continuous_limit_"))}
+#: The paper-hypothesis claims (section "The paper's absolute numbers"), present in a real run
+#: only (the synthetic results have no fitted vehicles); a quick run computes and passes them.
+PAPER_HYPOTHESIS = {"paper_hypothesis_unsigned", "paper_hypothesis_multibody_el", "paper_hypothesis_signed"}
 QUICK_SECTION43 = {c for c in SECTION43 if not c.endswith("_tangent")}
 QUICK_PASSES = (
     (EVERY_CLAIM - SECTION43)
+    | PAPER_HYPOTHESIS
     | {
         f"tilt_{kind}_{plant}_{key}_held"
         for kind in ("el_falls", "rel_over_el")
@@ -395,7 +399,7 @@ def test_quick_reproduce_passes_the_claims_known_to_pass(quick_run):
     out, _ = quick_run
     res = json.loads((out / "results.json").read_text())
     got = {c["name"]: c for c in res["claims"]}
-    expected = (EVERY_CLAIM - SECTION43) | QUICK_SECTION43 | {"control_margin_nominal_mujoco"}
+    expected = (EVERY_CLAIM - SECTION43) | QUICK_SECTION43 | {"control_margin_nominal_mujoco"} | PAPER_HYPOTHESIS
     assert set(got) == expected
     assert {c["name"] for c in res["control"]["claims"]} == expected & (SECTION43 | {"control_margin_nominal_mujoco"})
     failed = sorted(name for name in QUICK_PASSES if not got[name]["pass"])
