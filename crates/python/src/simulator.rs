@@ -170,13 +170,7 @@ impl PySimulator {
                     .into());
                 }
                 let outcomes = {
-                    let mut rw = arr.try_readwrite().map_err(|_| {
-                        CoreError(Error::invalid(
-                            "out",
-                            "a writable array not in use elsewhere",
-                            "a read-only or borrowed array",
-                        ))
-                    })?;
+                    let mut rw = writable_out(&arr)?;
                     let slice = rw.as_slice_mut().map_err(|_| {
                         CoreError(Error::shape(
                             "out",
@@ -299,13 +293,7 @@ impl PySimulator {
                     .into());
                 }
                 let (speeds, outcomes) = {
-                    let mut rw = arr.try_readwrite().map_err(|_| {
-                        CoreError(Error::invalid(
-                            "out",
-                            "a writable array not in use elsewhere",
-                            "a read-only or borrowed array",
-                        ))
-                    })?;
+                    let mut rw = writable_out(&arr)?;
                     let slice = rw.as_slice_mut().map_err(|_| {
                         CoreError(Error::shape(
                             "out",
@@ -666,4 +654,18 @@ impl PySimulator {
         };
         Ok((q_dot, u_dot))
     }
+}
+
+/// `out` borrowed for writing (a read-only or already borrowed array: an error naming `out`).
+fn writable_out<'py>(
+    arr: &Bound<'py, numpy::PyArray3<f64>>,
+) -> PyResult<numpy::PyReadwriteArray3<'py, f64>> {
+    arr.try_readwrite().map_err(|_| {
+        CoreError(Error::invalid(
+            "out",
+            "a writable array not in use elsewhere",
+            "a read-only or borrowed array",
+        ))
+        .into()
+    })
 }
