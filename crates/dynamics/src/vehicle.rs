@@ -58,7 +58,7 @@ impl Rotor {
 /// the yaw drag torque `-b s_i u_i^2` keeps each rotor's spin. The rotor-acceleration reaction
 /// `M_a` (when switched on) is the rate of the same angular momentum `Jr Omega_r e3`, so it
 /// takes the same sum: the MuJoCo plant with every hinge spinning one way has exactly these two
-/// torques. The switch acts where the mixer's spin column is formed ([`RotorColumn::of`]), so
+/// torques. The switch acts where the mixer's spin column is formed (`RotorColumn::of`), so
 /// every model, the fast kernels and the closed loop see it from that one place.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum GyroscopicSum {
