@@ -187,6 +187,24 @@ def closed_run(**kw):
 CL_GRID = {"scale.attitude.kp": [1.0, 60.0], "gains.attitude.ki.0": [0.0, 1000.0], "mass": [1.2, 1.3]}
 
 
+def test_runs_pickled_for_workers_keep_the_vehicles_motor_drag_and_gyroscopic_sum():
+    # What a Dask worker receives: the run rebuilt from its pickle. The rebuilt vehicle must be
+    # the same vehicle, not the rigid-body part of it (a worker would fly ideal actuators).
+    import pickle
+
+    veh = VEH.replace(
+        motor=fr.Motor(time_constant=0.03),
+        drag=fr.Drag(linear=(0.1, 0.2, 0.3), parasitic=(0.01, 0.02, 0.03), rotor=(1e-3, 2e-3)),
+        gyroscopic_sum="unsigned",
+    )
+    for run in (
+        sw.OpenLoopRun(veh, U, steps=STEPS),
+        sw.ClosedLoopRun(fr.ClosedLoop(veh), HELIX, GAINS, q0=Q0, steps=CL_STEPS),
+    ):
+        back = pickle.loads(pickle.dumps(run))
+        assert back.vehicle.to_dict() == veh.to_dict(), type(run).__name__
+
+
 def test_closed_loop_points_equal_their_runs_alone():
     ds = sw.sweep(closed_run(), CL_GRID, reduce=[sw.Stability(), sw.Tracking(), sw.Final()], chunk=3)
     statuses = set()

@@ -29,7 +29,7 @@ from .. import _checks
 from ..control import PID, ClosedLoop, Gains, References, reference_state
 from ..errors import IntegrationError, SingularityError
 from ..simulator import Simulator, Sinusoid, VehicleBatch
-from ..vehicle import Rotor, Vehicle
+from ..vehicle import Drag, Motor, Rotor, Vehicle
 from .axes import INERTIA, LOOPS, TERMS, Axis
 
 #: Point status codes (the ``status`` variable; CF ``flag_values`` / ``flag_meanings``).
@@ -48,6 +48,8 @@ def _sha(arr: np.ndarray) -> str:
 
 
 def _vehicle_from(d: dict[str, Any]) -> Vehicle:
+    """The vehicle of :meth:`Vehicle.to_dict`'s ``d``, every field (motor, drag and
+    gyroscopic sum included: a run rebuilt on a worker flies the vehicle it was built with)."""
     return Vehicle(
         mass=d["mass"],
         inertia=d["inertia"],
@@ -57,6 +59,9 @@ def _vehicle_from(d: dict[str, Any]) -> Vehicle:
         rotor_inertia=d["rotor_inertia"],
         gravity=d["gravity"],
         name=d["name"],
+        motor=Motor(**d["motor"]),
+        drag=Drag(**{k: tuple(v) for k, v in d["drag"].items()}),
+        gyroscopic_sum=d["gyroscopic_sum"],
     )
 
 
