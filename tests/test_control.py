@@ -296,6 +296,40 @@ def test_mujoco_side_by_side_equals_one_by_one():
         fc.run_together(jobs[0], steps=10)
 
 
+def test_mujoco_side_by_side_per_job_steps_and_threads():
+    """run_together with one step count per job: each job flies its own length, equal to its
+    run alone (a job of 0 steps is its start); the MuJoCo batch's rollout threads (GIL released,
+    MuJoCo's pool) change nothing in the results; bad counts are named."""
+    pytest.importorskip("mujoco")
+    from fastrotor import mujoco as fm
+
+    q0 = on_reference()
+    loop = fc.ClosedLoop(VEH.replace(motor=fr.Motor(time_constant=0.03)), plant="mujoco", compensation="rel")
+    jobs = [fc.Job(loop, q0, HELIX, GAINS.scaled(attitude=s)) for s in (1.0, 2.0, 3.0)]
+    together = fc.run_together(jobs, steps=[600, 200, 0], record_every=5)
+    assert [r.control_samples for r in together] == [301, 101, 1]
+    for j, r, n in zip(jobs, together, (600, 200, 0)):
+        one = loop.run(j.q0, j.reference, j.gains, steps=n, record_every=5)
+        np.testing.assert_allclose(r.q, one.q, rtol=0, atol=1e-12)
+    plant = loop._mujoco_plant()
+    out = {}
+    for threads in (1, 2):
+        batch = fm.MujocoPlantBatch(plant, 3, threads=threads)
+        assert batch.threads == threads
+        batch.reset(np.stack([q0] * 3), np.full((3, 4), 480.0))
+        for _ in range(50):
+            q = batch.step(np.array([[480.0, 481.0, 479.0, 480.5]]) * (1.0 + 0.01 * np.arange(3))[:, None])
+        out[threads] = q
+    np.testing.assert_array_equal(out[1], out[2])
+    assert fm.MujocoPlantBatch(plant, 1, threads=4).threads == 1
+    with pytest.raises(ValueError, match="threads"):
+        fm.MujocoPlantBatch(plant, 2, threads=0)
+    with pytest.raises(ValueError, match="steps"):
+        fc.run_together(jobs, steps=[10, 10])
+    with pytest.raises(ValueError, match="steps"):
+        fc.run_together(jobs, steps=[10, -2, 10])
+
+
 def test_mujoco_side_by_side_carries_the_motor():
     """With a first-order motor the batch steps every copy's motor state (MujocoPlantBatch) as
     the single plant does, starting, like the Rust plant, from the hover speeds; both plants

@@ -52,9 +52,36 @@ def test_fig3_scenario_is_where_the_models_differ_most():
         "ne": {"el": rows((5.0, 4.0, 4.5)), "rel": rows((5.0, 5.0, 5.0))},
         "mujoco": {"el": rows((1, 1, 1)), "rel": rows((1, 9, 1))},
     }
-    assert closed_loop.fig3_scenario(family) == ("ne", 1)
+    assert closed_loop.fig3_scenario(family) == ("ne", 0.5, "held")
+    # Only among the members every plant flew (MuJoCo flies fewer tilts in a full run).
+    family["mujoco"] = {c: [r for r in rows if r["tilt"] != 0.5] for c, rows in family["mujoco"].items()}
+    assert closed_loop.fig3_scenario(family) == ("ne", 0.8, "held")
     del family["ne"]
-    assert closed_loop.fig3_scenario(family) == ("mujoco", 1)
+    assert closed_loop.fig3_scenario(family) == ("mujoco", 0.1, "held")
+
+
+def test_run_searches_is_each_group_alone():
+    """Several groups of searches in one parallel_margins (per-search steps and tolerances)
+    find what each group finds alone."""
+    from fastrotor.control import Job
+    from fastrotor.control.loop import _scale
+    from fastrotor.experiments import tilt_study
+
+    vehicle, helix, gains, q0, _ = closed_loop.scenario_objects(True)
+    loop = closed_loop.scenario_loop(vehicle, "ne", "rel")
+    groups = [
+        tilt_study.Searches(
+            lambda i, s, sc=sc: Job(loop, q0, helix, _scale(gains, sc, s)), [(1.0, 64.0)], [steps], [tol]
+        )
+        for sc, steps, tol in (("attitude", 2500, 0.02), ("ki", 3500, 0.05))
+    ]
+    both = tilt_study.run_searches(groups)
+    alone = [tilt_study.run_searches([g]) for g in groups]
+    assert both == [a[0] for a in alone]
+    assert both[0][0]["unstable"] / both[0][0]["margin"] - 1 <= 0.02
+    assert both[1][0]["unstable"] / both[1][0]["margin"] - 1 <= 0.05
+    with pytest.raises(ValueError, match="steps and rel_tol"):
+        tilt_study.parallel_margins(groups[0].jobs_at, 1, [1, 2], (1.0, 2.0), 0.1)
 
 
 @pytest.mark.parametrize("bracket", [(1.0, 64.0), (2.0, 3.0), (30.0, 40.0), (1.0, 1.5)])

@@ -95,6 +95,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any
 
 import mujoco
@@ -705,10 +706,12 @@ class MujocoPlantBatch:
     :meth:`MujocoPlant.step` does (the motor states ``motor_speed`` (size, n_rotors), stepped
     for the whole batch at once); ``motors`` (one :class:`~fastrotor.Motor` per copy, default
     the plant vehicle's) lets the copies differ in their motor (the MuJoCo model does not
-    depend on it).
+    depend on it). Without drag a sample of all copies is one ``mujoco.rollout`` call on
+    ``threads`` threads (default one per core; MuJoCo's thread pool, the GIL released; the
+    results do not depend on it).
     """
 
-    def __init__(self, plant: MujocoPlant, size: int, motors: Any = None) -> None:
+    def __init__(self, plant: MujocoPlant, size: int, motors: Any = None, threads: int | None = None) -> None:
         if not isinstance(plant, MujocoPlant):
             raise TypeError(f"plant must be a fastrotor.mujoco.MujocoPlant, got {type(plant).__name__}")
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
@@ -726,6 +729,13 @@ class MujocoPlantBatch:
         self._bounds = (np.array([[m.speed_min] for m in motors]), np.array([[m.speed_max] for m in motors]))
         self._ideal = np.array([m.is_ideal for m in motors])
         self.data = [plant.data] + [mujoco.MjData(plant.model) for _ in range(size - 1)]
+        if threads is None:
+            threads = os.cpu_count() or 1
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise _invalid("threads", "None or an integer >= 1", threads)
+        #: Threads of each ``mujoco.rollout`` call (MuJoCo's pool, the GIL released): at most
+        #: one per copy, default one per core. The copies' ``MjData`` are its scratch.
+        self.threads = min(threads, size)
         # Every copy's MuJoCo state (mjSTATE_FULLPHYSICS rows: time, qpos, qvel, act, ...). Without
         # drag a sample of all copies is one mujoco.rollout call on these rows (the controls of
         # each MuJoCo step given in advance: the motor does not depend on the frame's state);
@@ -855,7 +865,10 @@ class MujocoPlantBatch:
 
         pl = self.plant
         ctrl, _ = self._controls(idx, u)
-        out, _ = rollout.rollout(pl.model, pl.data, self._state[idx], ctrl, nstep=pl.substeps)
+        data = self.data[0] if self.threads == 1 else self.data[: self.threads]
+        out, _ = rollout.rollout(
+            pl.model, data, self._state[idx], ctrl, nstep=pl.substeps, persistent_pool=self.threads > 1
+        )
         self._state[idx] = out[:, -1]
         return self._target(idx, u)
 

@@ -547,12 +547,13 @@ class Job:
 def run_together(
     jobs: Sequence[Job],
     *,
-    steps: int,
+    steps: int | Sequence[int],
     record_every: int | None = None,
     criterion: Criterion | None = None,
 ) -> list[ClosedLoopResult]:
-    """Fly ``jobs`` for ``steps`` plant steps each and return their results in order (each
-    equal to its loop's :meth:`ClosedLoop.run`; ``criterion`` default: each loop's own).
+    """Fly ``jobs`` for ``steps`` plant steps each (one count for all, or one per job) and
+    return their results in order (each equal to its loop's :meth:`ClosedLoop.run`;
+    ``criterion`` default: each loop's own).
 
     Rust plants: one :meth:`ClosedLoop.run` per job. MuJoCo: every job in lockstep on one
     :class:`~fastrotor.mujoco.MujocoPlantBatch` (one control update per job and one plant
@@ -568,14 +569,19 @@ def run_together(
     for i, j in enumerate(jobs):
         if not isinstance(j, Job):
             raise TypeError(f"jobs[{i}] must be a fastrotor.control.Job, got {type(j).__name__}")
-    n = _checks.integer("steps", steps, minimum=0)
+    if isinstance(steps, Iterable):
+        ns = [_checks.integer(f"steps[{i}]", x, minimum=0) for i, x in enumerate(steps)]
+        if len(ns) != len(jobs):
+            raise ValueError(f"steps must be one count or one per job ({len(jobs)}), got {len(ns)} counts")
+    else:
+        ns = [_checks.integer("steps", steps, minimum=0)] * len(jobs)
     if record_every is not None:
         record_every = _checks.integer("record_every", record_every, minimum=1)
     mj = [i for i, j in enumerate(jobs) if j.loop.plant == "mujoco"]
     out: list[ClosedLoopResult | None] = [None] * len(jobs)
     for i, j in enumerate(jobs):
         if j.loop.plant != "mujoco":
-            out[i] = j.loop.run(j.q0, j.reference, j.gains, steps=n, record_every=record_every, criterion=criterion)
+            out[i] = j.loop.run(j.q0, j.reference, j.gains, steps=ns[i], record_every=record_every, criterion=criterion)
     if mj:
         first = jobs[mj[0]].loop
 
@@ -588,14 +594,14 @@ def run_together(
                     f"jobs[{i}] must share the vehicle (apart from its motor), dt, control_every and sequence of "
                     f"jobs[{mj[0]}] to fly side by side on MuJoCo"
                 )
-        results = _run_mujoco_together([jobs[i] for i in mj], n, record_every, criterion)
+        results = _run_mujoco_together([jobs[i] for i in mj], [ns[i] for i in mj], record_every, criterion)
         for i, r in zip(mj, results):
             out[i] = r
     return [r for r in out if r is not None]
 
 
 def _run_mujoco_together(
-    jobs: list[Job], steps: int, record_every: int | None, criterion: Criterion | None
+    jobs: list[Job], steps: list[int], record_every: int | None, criterion: Criterion | None
 ) -> list[ClosedLoopResult]:
     from ..mujoco import MujocoPlantBatch
 
@@ -606,17 +612,18 @@ def _run_mujoco_together(
             j.q0,
             j.reference,
             j.gains,
-            steps=steps,
+            steps=n,
             record_every=record_every,
             criterion=j.loop.criterion if criterion is None else criterion,
         )
-        for j in jobs
+        for j, n in zip(jobs, steps)
     ]
+    periods = np.array([n // loop.control_every for n in steps])
     q0 = np.stack([j.q0 for j in jobs])
     u = np.stack([s.update(q0[i]) for i, s in enumerate(sessions)])
     batch.reset(q0, np.stack([j.loop._plant_start(u[i]) for i, j in enumerate(jobs)]))
-    for _ in range(steps // loop.control_every):
-        active = np.array([not s.stopped for s in sessions])
+    for k in range(int(periods.max(initial=0))):
+        active = np.array([not s.stopped for s in sessions]) & (k < periods)
         if not active.any():
             break
         q = batch.step(u, active)

@@ -34,6 +34,7 @@ from ..control import Job, run_together
 from ..control.loop import _scale
 from ..vehicle import Motor
 from .closed_loop import mujoco_available, scenario_loop, scenario_objects
+from .tilt_study import MUJOCO_BRACKET, Searches, run_searches, seeded_bracket
 
 #: The motor lead's time constant in the ``+ lead`` rows, as a fraction of the motor's: the
 #: motor made twice as fast (a stronger lead saturates the rotors sooner: at tau_m = 40 ms a
@@ -52,36 +53,35 @@ CASES: tuple[tuple[str, float, bool, float | None], ...] = (
 )
 
 
-def actuator_margin_table(
-    quick: bool = True,
-    plants: tuple[str, ...] = ("ne", "mujoco"),
-    rel_tol: float = 0.02,
-    log: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
-    """The margins ``rows[label][plant]`` (all attitude gains) and ``details[label][plant]``
-    (the first unstable scale and how it fails), with the scenario and the wall time. N-E: the
-    Rust plant's batched searches; MuJoCo: every row's search at once, side by side
-    (:func:`.tilt_study.parallel_margins`, bracket :data:`.tilt_study.MUJOCO_BRACKET`; the
-    copies differ in their motor and controller). MuJoCo is skipped (``None``) when it is not
-    installed."""
-    from .tilt_study import MUJOCO_BRACKET, parallel_margins, seeded_bracket
+class ActuatorTable:
+    """The table's computation in its three steps, so that its MuJoCo searches can fly in one
+    batch with other MuJoCo searches (:func:`.closed_loop.run_experiments`): :meth:`ne` (the
+    Rust plant's batched searches), :meth:`mujoco_searches` (seeded by the N-E margins), then
+    :meth:`result` with their results. :func:`actuator_margin_table` runs the three."""
 
-    say = log or (lambda _s: None)
-    vehicle, helix, gains, q0, duration = scenario_objects(quick, motor=False)
-    rows: dict[str, dict[str, float | None]] = {label: {} for label, *_ in CASES}
-    details: dict[str, dict[str, Any]] = {label: {} for label, *_ in CASES}
-    tic = time.perf_counter()
-    loops = {}
-    for label, tau, ra, lead in CASES:
-        veh = vehicle.replace(motor=Motor(time_constant=tau)) if tau > 0 else vehicle
-        for plant in plants:
-            loops[(label, plant)] = scenario_loop(veh, plant, "rel", rotor_acceleration=ra, motor_lead=lead)
-    steps = next(iter(loops.values())).steps_for(duration)
+    def __init__(self, quick: bool = True, plants: tuple[str, ...] = ("ne", "mujoco"), rel_tol: float = 0.02) -> None:
+        self.plants = tuple(plants)
+        self.rel_tol = rel_tol
+        self.vehicle, self.helix, self.gains, self.q0, self.duration = scenario_objects(quick, motor=False)
+        self.rows: dict[str, dict[str, float | None]] = {label: {} for label, *_ in CASES}
+        self.details: dict[str, dict[str, Any]] = {label: {} for label, *_ in CASES}
+        self.loops = {}
+        for label, tau, ra, lead in CASES:
+            veh = self.vehicle.replace(motor=Motor(time_constant=tau)) if tau > 0 else self.vehicle
+            for plant in self.plants:
+                self.loops[(label, plant)] = scenario_loop(veh, plant, "rel", rotor_acceleration=ra, motor_lead=lead)
+        self.steps = next(iter(self.loops.values())).steps_for(self.duration)
+        # MuJoCo's hinges always carry the rotor-acceleration reaction: rows that differ only
+        # in the Rust plant's switch are one MuJoCo search.
+        self._keys = list(dict.fromkeys((tau, lead) for _, tau, _, lead in CASES))
+        self._first = {k: next(label for label, tau, _, lead in CASES if (tau, lead) == k) for k in self._keys}
+        self.wall_time = 0.0
 
-    def describe(pairs: list[tuple[Any, float]]) -> list[dict[str, Any]]:
+    def _describe(self, pairs: list[tuple[Any, float]]) -> list[dict[str, Any]]:
         """How each ``(loop, first unstable scale)`` fails, flown side by side."""
         todo = [(lp, u) for lp, u in pairs if math.isfinite(u)]
-        res = iter(run_together([Job(lp, q0, helix, _scale(gains, "attitude", u)) for lp, u in todo], steps=steps))
+        jobs = [Job(lp, self.q0, self.helix, _scale(self.gains, "attitude", u)) for lp, u in todo]
+        res = iter(run_together(jobs, steps=self.steps))
         out: list[dict[str, Any]] = []
         for _lp, u in pairs:
             if not math.isfinite(u):
@@ -99,49 +99,89 @@ def actuator_margin_table(
             )
         return out
 
-    if "ne" in plants:
+    def ne(self, log: Callable[[str], None] | None = None) -> None:
+        """The N-E plant's rows (Rust batched searches) and how each first unstable scale fails."""
+        if "ne" not in self.plants:
+            return
+        tic = time.perf_counter()
         pairs = []
         for label, *_ in CASES:
-            loop = loops[(label, "ne")]
-            m = loop.margin(q0, helix, gains, steps=steps, rel_tol=rel_tol)
-            rows[label]["ne"] = m.margin
+            loop = self.loops[(label, "ne")]
+            m = loop.margin(self.q0, self.helix, self.gains, steps=self.steps, rel_tol=self.rel_tol)
+            self.rows[label]["ne"] = m.margin
             pairs.append((loop, m.unstable))
-        for (label, *_), d in zip(CASES, describe(pairs)):
-            details[label]["ne"] = d
-        say("[actuators] N-E: " + ", ".join(f"{k} {v['ne']:.3g}" for k, v in rows.items()))
-    if "mujoco" in plants:
-        if not mujoco_available():
-            for label in rows:
-                rows[label]["mujoco"] = None
-        else:
-            # MuJoCo's hinges always carry the rotor-acceleration reaction: rows that differ
-            # only in the Rust plant's switch are one MuJoCo search.
-            keys = list(dict.fromkeys((tau, lead) for _, tau, _, lead in CASES))
-            first = {k: next(label for label, tau, _, lead in CASES if (tau, lead) == k) for k in keys}
-            # Started around the N-E margins (same actuator), when N-E was run.
-            found = parallel_margins(
-                lambda i, s: Job(loops[(first[keys[i]], "mujoco")], q0, helix, _scale(gains, "attitude", s)),
-                len(keys),
-                steps,
-                [seeded_bracket(rows[first[k]].get("ne")) for k in keys],
-                rel_tol,
-                say,
-            )
-            how = describe([(loops[(first[k], "mujoco")], f["unstable"]) for k, f in zip(keys, found)])
-            for label, tau, _, lead in CASES:
-                k = keys.index((tau, lead))
-                rows[label]["mujoco"], details[label]["mujoco"] = found[k]["margin"], how[k]
-            say("[actuators] MuJoCo: " + ", ".join(f"{k} {v['mujoco']:.3g}" for k, v in rows.items()))
-    return {
-        "rows": rows,
-        "details": details,
-        "plants": list(plants),
-        "duration": duration,
-        "rel_tol": rel_tol,
-        "lead": LEAD,
-        "mujoco_bracket": list(MUJOCO_BRACKET),
-        "wall_time": time.perf_counter() - tic,
-    }
+        for (label, *_), d in zip(CASES, self._describe(pairs)):
+            self.details[label]["ne"] = d
+        self.wall_time += time.perf_counter() - tic
+        if log:
+            log("[actuators] N-E: " + ", ".join(f"{k} {v['ne']:.3g}" for k, v in self.rows.items()))
+
+    def mujoco_searches(self) -> Searches | None:
+        """The MuJoCo searches, one per distinct (motor, lead), started around the N-E margins
+        (same actuator) when N-E was run; None without MuJoCo."""
+        if "mujoco" not in self.plants or not mujoco_available():
+            return None
+        loops = [self.loops[(self._first[k], "mujoco")] for k in self._keys]
+        return Searches(
+            lambda i, s: Job(loops[i], self.q0, self.helix, _scale(self.gains, "attitude", s)),
+            [seeded_bracket(self.rows[self._first[k]].get("ne")) for k in self._keys],
+            [self.steps] * len(self._keys),
+            [self.rel_tol] * len(self._keys),
+        )
+
+    def result(
+        self, found: list[dict[str, Any]] | None = None, log: Callable[[str], None] | None = None
+    ) -> dict[str, Any]:
+        """The table (:func:`actuator_margin_table`), given the results of
+        :meth:`mujoco_searches` (None: MuJoCo not run or not installed)."""
+        if "mujoco" in self.plants:
+            if found is None:
+                for label in self.rows:
+                    self.rows[label]["mujoco"] = None
+            else:
+                tic = time.perf_counter()
+                how = self._describe(
+                    [(self.loops[(self._first[k], "mujoco")], f["unstable"]) for k, f in zip(self._keys, found)]
+                )
+                for label, tau, _, lead in CASES:
+                    k = self._keys.index((tau, lead))
+                    self.rows[label]["mujoco"], self.details[label]["mujoco"] = found[k]["margin"], how[k]
+                self.wall_time += time.perf_counter() - tic
+                if log:
+                    log("[actuators] MuJoCo: " + ", ".join(f"{k} {v['mujoco']:.3g}" for k, v in self.rows.items()))
+        return {
+            "rows": self.rows,
+            "details": self.details,
+            "plants": list(self.plants),
+            "duration": self.duration,
+            "rel_tol": self.rel_tol,
+            "lead": LEAD,
+            "mujoco_bracket": list(MUJOCO_BRACKET),
+            "wall_time": self.wall_time,
+        }
+
+
+def actuator_margin_table(
+    quick: bool = True,
+    plants: tuple[str, ...] = ("ne", "mujoco"),
+    rel_tol: float = 0.02,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The margins ``rows[label][plant]`` (all attitude gains) and ``details[label][plant]``
+    (the first unstable scale and how it fails), with the scenario and the wall time. N-E: the
+    Rust plant's batched searches; MuJoCo: every row's search at once, side by side
+    (:func:`.tilt_study.parallel_margins`, bracket :data:`.tilt_study.MUJOCO_BRACKET`; the
+    copies differ in their motor and controller). MuJoCo is skipped (``None``) when it is not
+    installed."""
+    table = ActuatorTable(quick, plants, rel_tol)
+    table.ne(log)
+    searches = table.mujoco_searches()
+    found = None
+    if searches is not None:
+        tic = time.perf_counter()
+        (found,) = run_searches([searches], log)
+        table.wall_time += time.perf_counter() - tic
+    return table.result(found, log)
 
 
 def format_table(result: dict[str, Any]) -> str:

@@ -336,12 +336,19 @@ def _tilt_claims(plant: str, fam: dict[str, list[dict[str, Any]]]) -> list[Claim
     return out
 
 
+def _pairs(mvt: dict[str, Any], comp: str) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """(N-E row, MuJoCo row) of each member both plants flew (MuJoCo may fly fewer tilts)."""
+    ne = {(r["tilt"], r["yaw"]): r for r in mvt["ne"][comp]}
+    return [(ne[(b["tilt"], b["yaw"])], b) for b in mvt["mujoco"][comp] if (b["tilt"], b["yaw"]) in ne]
+
+
 def _agreement_claim(mvt: dict[str, Any]) -> Claim:
-    """Both plants' margins of every member, compensation and scaling within PLANT_AGREEMENT."""
+    """Both plants' margins of every member both flew, compensation and scaling within
+    PLANT_AGREEMENT."""
     worst: dict[str, Any] = {}
     diffs = []
     for comp in mvt["ne"]:
-        for a, b in zip(mvt["ne"][comp], mvt["mujoco"][comp]):
+        for a, b in _pairs(mvt, comp):
             for key in SCALING_WORDS:
                 # equal margins agree (both 0: unstable at the nominal gains on both plants)
                 d = 0.0 if b[key] == a[key] else abs(b[key] - a[key]) / a[key] if a[key] > 0 else math.inf
@@ -359,14 +366,14 @@ def _agreement_claim(mvt: dict[str, Any]) -> Claim:
     within = sum(d <= PLANT_AGREEMENT for d in diffs)
     by_comp = {}
     for comp in mvt["ne"]:
-        pairs = [(a[k], b[k]) for a, b in zip(mvt["ne"][comp], mvt["mujoco"][comp]) for k in SCALING_WORDS]
-        by_comp[comp] = sum(abs(b - a) <= PLANT_AGREEMENT * a for a, b in pairs)
+        pairs = [(a[k], b[k]) for a, b in _pairs(mvt, comp) for k in SCALING_WORDS]
+        by_comp[comp] = (sum(b == a or abs(b - a) <= PLANT_AGREEMENT * a for a, b in pairs), len(pairs))
     why = (
         f"{'Holds' if within == len(diffs) else 'Fails'}: both plants fly the same first-order motors (and the "
         "rotor-acceleration reaction), so they differ only in how the rigid body is integrated (N-E in Rust, "
         "MuJoCo's multibody RK4 with rotor bodies on hinges); margins within "
         f"{100 * PLANT_AGREEMENT:g}% per compensation: "
-        + ", ".join(f"{c} {n} of {2 * len(mvt['ne'][c])}" for c, n in by_comp.items())
+        + ", ".join(f"{c} {n} of {total}" for c, (n, total) in by_comp.items())
         + f". The worst pair ({worst['comp']}, {SCALING_WORDS[worst['scaling']]}, tilt {worst['tilt']:g}, "
         f"yaw {worst['yaw']}) is {100 * worst['difference']:.0f}% apart."
     )

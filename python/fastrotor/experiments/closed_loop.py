@@ -12,7 +12,8 @@ only in how they integrate the rigid-body dynamics (issues 10 and 11):
 - ``tracking_rmse[plant][comp]``: position RMSE (m) at the nominal gains after the transient;
 - ``margins[plant][comp]``: the largest stable scale of all attitude gains together;
   ``margins_ki[plant][comp]``: of the attitude Ki alone (:meth:`ClosedLoop.margin`; batched in
-  Rust for N-E, 8 scales per batch; for MuJoCo every search at once, side by side);
+  Rust for N-E, 8 scales per batch; for MuJoCo every search of the experiment at once, side by
+  side, :func:`run_experiments`);
 - ``margin_ratio[plant][scaling]``: rel / el;
 - ``fig3``: the paper's Fig. 3 structure and Ki levels (:data:`PAPER_FIG3`), the scenario
   where the models differ (:func:`fig3_scenario`) and per plant the three Ki levels placed on
@@ -25,7 +26,8 @@ only in how they integrate the rigid-body dynamics (issues 10 and 11):
 - ``actuator_margins``: the all-gain margins of r-E-L on the nominal helix with ideal actuators,
   MuJoCo's servo, first-order motors of 20, 40, 70 ms and the controller's motor lead
   (:mod:`.actuator_margins`);
-- full runs only: ``margins_without_saturation_criterion`` (N-E, the attitude bound alone).
+- ``margins_without_saturation_criterion`` (N-E, the attitude bound alone);
+- ``wall_time_s_parts``: the wall time of each part, s.
 """
 
 from __future__ import annotations
@@ -160,16 +162,24 @@ def fig3_levels(m_el: float, m_rel: float) -> list[float]:
     return [PAPER_LEVEL_RATIOS[0] * mid, mid, PAPER_LEVEL_RATIOS[1] * hi]
 
 
-def fig3_scenario(family: dict[str, Any]) -> tuple[str, int]:
+def fig3_scenario(family: dict[str, Any]) -> tuple[str, float, str]:
     """The family member where the models differ most: the largest ratio r-E-L / E-L of the
-    Ki-alone margin on the N-E plant (on MuJoCo if N-E was not run); its plant and row index."""
+    Ki-alone margin on the N-E plant (on MuJoCo if N-E was not run), among the members every
+    plant flew; its plant, tilt and yaw mode."""
     plant = "ne" if "ne" in family else next(iter(family))
-    rel, el = family[plant]["rel"], family[plant]["el"]
+    flown = set.intersection(*({(r["tilt"], r["yaw"]) for r in fam["rel"]} for fam in family.values()))
+    rows = [(r, e) for r, e in zip(family[plant]["rel"], family[plant]["el"]) if (r["tilt"], r["yaw"]) in flown]
 
-    def ratio(k: int) -> float:
-        return rel[k]["margin_ki"] / el[k]["margin_ki"] if el[k]["margin_ki"] > 0 else math.inf
+    def ratio(pair: tuple[dict[str, Any], dict[str, Any]]) -> float:
+        rel, el = pair
+        return rel["margin_ki"] / el["margin_ki"] if el["margin_ki"] > 0 else math.inf
 
-    return plant, max(range(len(rel)), key=ratio)
+    best = max(rows, key=ratio)[0]
+    return plant, best["tilt"], best["yaw"]
+
+
+def _row(fam: dict[str, list[dict[str, Any]]], comp: str, tilt: float, yaw: str) -> dict[str, Any]:
+    return next(r for r in fam[comp] if (r["tilt"], r["yaw"]) == (tilt, yaw))
 
 
 def fig3_runs(
@@ -178,9 +188,8 @@ def fig3_runs(
     """Fig. 3 on each plant at the scenario of :func:`fig3_scenario`, Ki alone at the levels of
     :func:`fig3_levels` from that plant's margins there, E-L and r-E-L, divergence shown (no
     stop at the violation). Returns ``results["control"]["fig3"]`` and the recorded rows."""
-    chosen, k = fig3_scenario(family)
-    row0 = family[chosen]["rel"][k]
-    member = next(m for m in tilt_study.family(vehicle, quick) if (m.tilt, m.yaw) == (row0["tilt"], row0["yaw"]))
+    chosen, tilt, yaw = fig3_scenario(family)
+    member = next(m for m in tilt_study.family(vehicle, quick) if (m.tilt, m.yaw) == (tilt, yaw))
     q0 = tilt_study.start_state(vehicle, member.helix)
     steps = int(round(CONTROL_SCENARIO["duration"] / CONTROL_SCENARIO["dt"]))
     if quick:
@@ -200,7 +209,7 @@ def fig3_runs(
     rows_out: dict[str, Fig3Rows] = {}
     ki_nominal = gains.attitude.ki.tolist()
     for plant in family:
-        m_el, m_rel = family[plant]["el"][k]["margin_ki"], family[plant]["rel"][k]["margin_ki"]
+        m_el, m_rel = (_row(family[plant], c, tilt, yaw)["margin_ki"] for c in ("el", "rel"))
         scales = fig3_levels(m_el, m_rel)
         loops = {c: tilt_study._loop(vehicle, plant, c) for c in FIG3_COMPENSATIONS}
         jobs = [Job(loops[c], q0, member.helix, gains.scaled(ki=s)) for s in scales for c in FIG3_COMPENSATIONS]
@@ -243,6 +252,13 @@ def check_plants(plants: Sequence[str]) -> list[str]:
     return out
 
 
+def _store_margins(res: dict[str, Any], plant: str, margins: dict[str, dict[str, Margin]]) -> None:
+    res["margins"][plant] = {c: margins["attitude"][c].margin for c in COMPENSATIONS}
+    res["margins_ki"][plant] = {c: margins["ki"][c].margin for c in COMPENSATIONS}
+    res["margin_ratio"][plant] = {sc: _ratio(margins[sc]["rel"].margin, margins[sc]["el"].margin) for sc in SCALINGS}
+    res["margin_details"][plant] = {sc: {c: margins[sc][c].to_dict() for c in COMPENSATIONS} for sc in SCALINGS}
+
+
 def run_experiments(
     *,
     quick: bool = False,
@@ -251,8 +267,14 @@ def run_experiments(
 ) -> tuple[dict[str, Any], ControlRuns]:
     """The experiment (module docs): the results (what ``results.json`` holds under
     ``"control"``) and the recorded runs for the figures. ``log`` receives a line per stage.
-    ``quick``: 10 s runs and coarser searches (well under two minutes). Without MuJoCo
-    installed, the MuJoCo plant is skipped (and ``log`` says so)."""
+    ``quick``: 10 s runs and coarser searches. Without MuJoCo installed, the MuJoCo plant is
+    skipped (and ``log`` says so).
+
+    Order: the tracking runs; everything on the Rust plant (nominal margins, the tilt family,
+    the continuous-time limit, the actuator table's N-E column); then every MuJoCo margin search
+    of the experiment (nominal helix, tilt family, actuator table) in one
+    :func:`.tilt_study.run_searches`, each started around the N-E margin of the same loop; then
+    Fig. 3. ``wall_time_s_parts`` records each part's wall time."""
     tic = time.perf_counter()
     say = log or (lambda _s: None)
     plants = check_plants(plants)
@@ -262,6 +284,7 @@ def run_experiments(
     vehicle, helix, gains, q0, duration = scenario_objects(quick)
     steps = int(round(duration / CONTROL_SCENARIO["dt"]))
     rel_tol = {"ne": 2e-3 if quick else 5e-4, "mujoco": 1e-2}
+    from .actuator_margins import ActuatorTable
 
     res: dict[str, Any] = {
         "scenario": {
@@ -281,68 +304,96 @@ def run_experiments(
         "margin_details": {},
         "figures": [],
     }
+    parts: dict[str, float] = {}
     runs = ControlRuns()
-    found: dict[str, dict[str, dict[str, Margin]]] = {}
+    loops = {plant: {c: scenario_loop(vehicle, plant, c) for c in COMPENSATIONS} for plant in plants}
     for plant in plants:
-        t_plant = time.perf_counter()
-        loops = {c: scenario_loop(vehicle, plant, c) for c in COMPENSATIONS}
-        res["tracking_rmse"][plant] = {}
-        res["tracking"][plant] = {}
-        runs.tracking[plant] = {}
-        for c, loop in loops.items():
-            r = loop.run(q0, helix, gains, steps=steps, record_every=RECORD_EVERY)
-            runs.tracking[plant][c] = r
-            res["tracking_rmse"][plant][c] = _finite_or_none(r.position_rmse)
-            res["tracking"][plant][c] = r.summary()
+        t0 = time.perf_counter()
+        # MuJoCo: the three side by side (one batch), as every MuJoCo run below.
+        tracked = run_together(
+            [Job(loops[plant][c], q0, helix, gains) for c in COMPENSATIONS], steps=steps, record_every=RECORD_EVERY
+        )
+        runs.tracking[plant] = dict(zip(COMPENSATIONS, tracked))
+        res["tracking_rmse"][plant] = {c: _finite_or_none(r.position_rmse) for c, r in runs.tracking[plant].items()}
+        res["tracking"][plant] = {c: r.summary() for c, r in runs.tracking[plant].items()}
         say(
             f"[{plant}] tracking RMSE (m): "
             + ", ".join(f"{c} {res['tracking_rmse'][plant][c]:.3e}" for c in COMPENSATIONS)
         )
-        margins = nominal_margins(
-            vehicle, plant, loops, q0, helix, gains, steps, quick, rel_tol[plant], say, seeds=found.get("ne")
-        )
-        found[plant] = margins
-        for sc in SCALINGS:
-            say(f"[{plant}] margin ({sc}): " + ", ".join(f"{c} {margins[sc][c].margin:.4g}" for c in COMPENSATIONS))
-        res["margins"][plant] = {c: margins["attitude"][c].margin for c in COMPENSATIONS}
-        res["margins_ki"][plant] = {c: margins["ki"][c].margin for c in COMPENSATIONS}
-        res["margin_ratio"][plant] = {
-            sc: _ratio(margins[sc]["rel"].margin, margins[sc]["el"].margin) for sc in SCALINGS
-        }
-        res["margin_details"][plant] = {sc: {c: margins[sc][c].to_dict() for c in COMPENSATIONS} for sc in SCALINGS}
-        if plant == "ne":
-            # The same margins with the attitude bound alone (saturation allowed after the
-            # transient): what the bang-bang limit cycle of a too-fast loop would count as.
-            bounded_only = Criterion(saturation_after_transient=False)
-            res["margins_without_saturation_criterion"] = {
-                "ne": {
-                    sc: {
-                        c: scenario_loop(vehicle, plant, c, criterion=bounded_only)
-                        .margin(q0, helix, gains, scaling=sc, steps=steps, rel_tol=rel_tol[plant])
-                        .margin
-                        for c in COMPENSATIONS
-                    }
-                    for sc in SCALINGS
-                }
-            }
-        res.setdefault("wall_time_s_per_plant", {})[plant] = time.perf_counter() - t_plant
-        say(f"[{plant}] done in {res['wall_time_s_per_plant'][plant]:.1f} s")
-    tic_family = time.perf_counter()
-    family = tilt_study.margin_vs_tilt(vehicle, gains, plants, quick=quick, log=say)
-    res["margin_vs_tilt_wall_time_s"] = family.pop("wall_time_s")
-    res["margin_vs_tilt"] = family
-    res["margin_vs_tilt_settings"] = tilt_study.settings(quick)
-    res["fig3"], runs.fig3 = fig3_runs(vehicle, gains, family, quick, say)
+        parts[f"{plant}_tracking"] = time.perf_counter() - t0
+
+    fsteps = tilt_study.family_steps(quick)
+    members = {plant: tilt_study.family(vehicle, quick, plant) for plant in plants}
+    family: dict[str, Any] = {}
+    found: dict[str, dict[str, dict[str, Margin]]] = {}
+    table = ActuatorTable(quick=True, plants=tuple(plants))
     if "ne" in plants:
+        t0 = time.perf_counter()
+        found["ne"] = nominal_margins(vehicle, "ne", loops["ne"], q0, helix, gains, steps, quick, rel_tol["ne"], say)
+        _store_margins(res, "ne", found["ne"])
+        # The same margins with the attitude bound alone (saturation allowed after the
+        # transient): what the bang-bang limit cycle of a too-fast loop would count as.
+        bounded_only = Criterion(saturation_after_transient=False)
+        res["margins_without_saturation_criterion"] = {
+            "ne": {
+                sc: {
+                    c: scenario_loop(vehicle, "ne", c, criterion=bounded_only)
+                    .margin(q0, helix, gains, scaling=sc, steps=steps, rel_tol=rel_tol["ne"])
+                    .margin
+                    for c in COMPENSATIONS
+                }
+                for sc in SCALINGS
+            }
+        }
+        parts["ne_nominal_margins"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        family["ne"] = tilt_study.margins_ne(vehicle, members["ne"], gains, fsteps, tilt_study.ne_tolerance(quick))
+        parts["ne_margin_vs_tilt"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         ideal = scenario_objects(quick, motor=False)[0]
         res["continuous_limit"] = tilt_study.continuous_limit(ideal, gains, quick=quick, log=say)
-    say(f"margin vs tilt in {time.perf_counter() - tic_family:.1f} s")
-    from .actuator_margins import actuator_margin_table
-
-    # The table's own setting (10 s runs, 2 %) in full runs too: it compares actuators on the
-    # nominal helix, where every failure it finds comes before 8 s.
-    res["actuator_margins"] = actuator_margin_table(quick=True, plants=tuple(plants), log=say)
+        parts["ne_continuous_limit"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        # The table's own setting (10 s runs, 2 %) in full runs too: it compares actuators on
+        # the nominal helix, where every failure it finds comes before 8 s.
+        table.ne(say)
+        parts["ne_actuator_margins"] = time.perf_counter() - t0
+    actuator_found = None
+    if "mujoco" in plants:
+        t0 = time.perf_counter()
+        groups = [
+            nominal_searches(loops["mujoco"], q0, helix, gains, steps, rel_tol["mujoco"], found.get("ne")),
+            tilt_study.mujoco_searches(
+                vehicle, members["mujoco"], gains, fsteps, *tilt_study.mujoco_tolerances(quick), family.get("ne")
+            ),
+        ]
+        act = table.mujoco_searches()
+        if act is not None:
+            groups.append(act)
+        got = tilt_study.run_searches(groups, say)
+        wall = time.perf_counter() - t0
+        found["mujoco"] = nominal_from(got[0], wall)
+        _store_margins(res, "mujoco", found["mujoco"])
+        family["mujoco"] = tilt_study.mujoco_rows(members["mujoco"], got[1])
+        actuator_found = got[2] if act is not None else None
+        parts["mujoco_margins"] = wall
+    for plant in plants:
+        for sc in SCALINGS:
+            say(
+                f"[{plant}] margin ({sc}): "
+                + ", ".join(f"{c} {res['margin_details'][plant][sc][c]['margin']:.4g}" for c in COMPENSATIONS)
+            )
+    t0 = time.perf_counter()
+    res["actuator_margins"] = table.result(actuator_found, say)
+    parts["mujoco_actuator_failures"] = time.perf_counter() - t0
+    res["margin_vs_tilt"] = family
+    res["margin_vs_tilt_settings"] = tilt_study.settings(quick)
+    t0 = time.perf_counter()
+    res["fig3"], runs.fig3 = fig3_runs(vehicle, gains, family, quick, say)
+    parts["fig3_runs"] = time.perf_counter() - t0
+    res["wall_time_s_parts"] = parts
     res["wall_time_s"] = time.perf_counter() - tic
+    say("control parts (s): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
     return res, runs
 
 
@@ -360,8 +411,8 @@ def nominal_margins(
     seeds: dict[str, dict[str, Margin]] | None = None,
 ) -> dict[str, dict[str, Margin]]:
     """``[scaling][comp]`` margins on the scenario's helix: the Rust plant's batched searches
-    (N-E), or every search at once side by side (MuJoCo, :func:`.tilt_study.parallel_margins`,
-    started around the N-E margins ``seeds`` when given)."""
+    (N-E), or every search at once side by side (MuJoCo, :func:`nominal_searches`, started
+    around the N-E margins ``seeds`` when given)."""
     out: dict[str, dict[str, Margin]] = {sc: {} for sc in SCALINGS}
     if plant != "mujoco":
         for sc in SCALINGS:
@@ -371,17 +422,36 @@ def nominal_margins(
                     kw.update(points=4)
                 out[sc][c] = loop.margin(q0, helix, gains, scaling=sc, steps=steps, **kw)
         return out
-    keys = [(sc, c) for sc in SCALINGS for c in loops]
     tic = time.perf_counter()
-    found = tilt_study.parallel_margins(
+    (got,) = tilt_study.run_searches([nominal_searches(loops, q0, helix, gains, steps, rel_tol, seeds)], log)
+    return nominal_from(got, time.perf_counter() - tic)
+
+
+def nominal_searches(
+    loops: dict[str, ClosedLoop],
+    q0: np.ndarray,
+    helix: Helix,
+    gains: Gains,
+    steps: int,
+    rel_tol: float,
+    seeds: dict[str, dict[str, Margin]] | None = None,
+) -> tilt_study.Searches:
+    """The MuJoCo plant's nominal-helix searches (:data:`SCALINGS` x the ``loops``' compensations),
+    started around the N-E margins ``seeds`` when given; :func:`nominal_from` reads them."""
+    keys = [(sc, c) for sc in SCALINGS for c in COMPENSATIONS]
+    return tilt_study.Searches(
         lambda i, s: Job(loops[keys[i][1]], q0, helix, _scale(gains, keys[i][0], s)),
-        len(keys),
-        steps,
         [tilt_study.seeded_bracket(seeds[sc][c].margin if seeds else None) for sc, c in keys],
-        rel_tol,
-        log,
+        [steps] * len(keys),
+        [rel_tol] * len(keys),
     )
-    wall = time.perf_counter() - tic
+
+
+def nominal_from(found: list[dict[str, Any]], wall: float) -> dict[str, dict[str, Margin]]:
+    """``[scaling][comp]`` margins from the results of :func:`nominal_searches` (``wall``: the
+    search's wall time, s)."""
+    out: dict[str, dict[str, Margin]] = {sc: {} for sc in SCALINGS}
+    keys = [(sc, c) for sc in SCALINGS for c in COMPENSATIONS]
     for (sc, c), f in zip(keys, found):
         out[sc][c] = Margin(
             margin=f["margin"],

@@ -85,32 +85,44 @@ def reproduce(
         "machine": report.machine(),
         "published": PUBLISHED,
     }
+    timings: dict[str, float] = {}
+    lap = time.perf_counter()
+
+    def done(part: str) -> None:
+        nonlocal lap
+        now = time.perf_counter()
+        timings[part] = now - lap
+        lap = now
+        bar.update()
+
     results["model_vs_model"], trajectories = open_loop.model_vs_model(s)
     results["scenario"] = open_loop.scenario_summary(vehicle, trajectories["0.001"]["ne"], 0.001, s.sequence)
-    bar.update()
+    done("model_vs_model")
     results["step_study"] = open_loop.step_study(s)
-    bar.update()
+    done("step_study")
     mb = open_loop.multibody(s)
     results["multibody"] = mb["tables"]
     results["multibody_held"] = mb["held"]
     results["rotor_speed_deviation"] = {**mb["rotor_speed_deviation"]}
     results["held_rotor_speed_deviation"] = mb["held_rotor_speed_deviation"]
-    bar.update()
+    done("multibody")
     results["rotor_acceleration"] = open_loop.rotor_acceleration(s)
     results["rotor_speed_deviation"]["rotor_acceleration"] = results["rotor_acceleration"]["rotor_speed_deviation"]
-    bar.update()
+    done("rotor_acceleration")
     # The paper's absolute numbers (issue 16): fitted vehicles of its own, whatever the preset.
     results["paper_hypothesis"], results["paper_hypothesis_fit"] = paper_hypothesis.run(
         quick=quick, substeps=s.substeps, progress=bar.say
     )
-    bar.update()
+    done("paper_hypothesis")
     control_runs = None
     if control:
         bar.say("closed-loop control experiments")
         results["control"], control_runs = closed_loop.run_experiments(quick=quick)
-        bar.update()
+        done("control")
     bar.close()
     results["wall_time_s"] = time.perf_counter() - t0
+    # Wall time of each part, s (the control part's own parts: results["control"]["wall_time_s_parts"]).
+    results["wall_time_s_parts"] = timings
     results["claims"] = [c.as_dict() for c in claims(results)]
     if results.get("control"):
         results["control"]["claims"] = [c.as_dict() for c in control_claims(results["control"])]

@@ -9,8 +9,8 @@ helices below sweeps that tilt.
 
 **Family.** Helices of radius ``R`` = 2 m and climb 0.2 m/s (the scenario's), rate
 ``w = sqrt(g tan(tilt) / R)`` so that the centripetal acceleration ``R w^2`` demands the tilt
-``atan(R w^2 / g)`` = ``tilt`` (rad), for each tilt of :data:`TILTS` (quick: :data:`TILTS_QUICK`)
-and each yaw mode (``held``: roll and pitch each swing by ``+-tilt``; ``tangent``: a steady bank
+``atan(R w^2 / g)`` = ``tilt`` (rad), for each tilt of :data:`TILTS` (MuJoCo: the subset
+:data:`MUJOCO_TILTS`; quick: :data:`TILTS_QUICK` on both) and each yaw mode (``held``: roll and pitch each swing by ``+-tilt``; ``tangent``: a steady bank
 ``tilt`` and a yaw rate ``w``). The controller's tilt limit is raised to :data:`FAMILY_MAX_TILT`
 so that the largest tilt is demanded, not clipped.
 
@@ -19,9 +19,12 @@ scenario's attitude offset, over :data:`FAMILY_DURATION` s runs (shorter than th
 20 s, to keep the MuJoCo family within minutes): the largest stable scale of all attitude gains (``margin``) and of
 the attitude Ki alone (``margin_ki``), by the scenario's criterion and run length. N-E: the Rust
 plant's batched search (:meth:`~fastrotor.control.ClosedLoop.margin`, 8 scales per batch in
-parallel). MuJoCo: every search of the family at once, a log-bisection whose rounds fly all the
-searches' trial scales side by side (:func:`fastrotor.control.run_together`, one
-:class:`~fastrotor.mujoco.MujocoPlantBatch`).
+parallel). MuJoCo: every search of the family at once (:func:`mujoco_searches`; in
+``fastrotor reproduce`` together with the experiment's other MuJoCo searches,
+:func:`run_searches`), a log-bisection whose rounds fly all the searches' trial scales side by
+side (:func:`fastrotor.control.run_together`, one :class:`~fastrotor.mujoco.MujocoPlantBatch`),
+each started around the N-E margin of the same helix, all gains to 2 % and Ki alone to 5 %
+(:data:`MUJOCO_REL_TOL_KI`).
 
 **Same actuator on both plants.** The actuator is a property of the vehicle: both plants fly
 the one ``vehicle`` passed in. The experiment passes the scenario's vehicle with first-order
@@ -61,12 +64,18 @@ from .scenario import CONTROL_SCENARIO
 TILTS = (0.05, 0.3, 0.55, 0.8)
 #: Demanded tilts of ``--quick``, rad.
 TILTS_QUICK = (0.05, 0.8)
+#: The full run's tilts flown on MuJoCo too, rad (a subset of :data:`TILTS`: both ends, which
+#: the claims compare, and one between; the N-E plant, 30x cheaper per trajectory, flies all).
+MUJOCO_TILTS = (0.05, 0.55, 0.8)
 #: Yaw modes of the family (quick: held only).
 YAWS: tuple[Literal["held", "tangent"], ...] = ("held", "tangent")
 YAWS_QUICK: tuple[Literal["held", "tangent"], ...] = ("held",)
-#: Relative width of MuJoCo's final brackets (full run, quick).
+#: Relative width of MuJoCo's final brackets (full run, quick): all attitude gains, and the
+#: Ki-alone searches (coarser: the Ki-alone claims compare margins 2x or 5 % apart against a
+#: 5 % tolerance, and the N-E plant measures the same curves to 0.1 %).
 MUJOCO_REL_TOL = 2e-2
 MUJOCO_REL_TOL_QUICK = 5e-2
+MUJOCO_REL_TOL_KI = 5e-2
 #: Run length of each trajectory of the family, s (full run, quick): the scenario's 5 s
 #: transient and 5 s after it (the failures the margins find come before 1 s, or as rotor
 #: saturation at the end of the transient).
@@ -99,12 +108,20 @@ def rate_for_tilt(tilt: float, radius: float, gravity: float) -> float:
     return math.sqrt(gravity * math.tan(tilt) / radius)
 
 
-def family(vehicle: Vehicle, quick: bool) -> list[FamilyMember]:
-    """The helices of the study (module docs), tilt-major."""
+def tilts(quick: bool, plant: str = "ne") -> tuple[float, ...]:
+    """The demanded tilts (rad) flown on ``plant``: :data:`TILTS_QUICK` (quick), else
+    :data:`MUJOCO_TILTS` on MuJoCo and :data:`TILTS` on the Rust plant."""
+    if quick:
+        return TILTS_QUICK
+    return MUJOCO_TILTS if plant == "mujoco" else TILTS
+
+
+def family(vehicle: Vehicle, quick: bool, plant: str = "ne") -> list[FamilyMember]:
+    """The helices of the study (module docs) flown on ``plant`` (:func:`tilts`), tilt-major."""
     h = CONTROL_SCENARIO["helix"]
     base = Helix(radius=h["radius"], rate=h["rate"], climb=h["climb"], start=h["start"], yaw=h["yaw"])
     out = []
-    for tilt in TILTS_QUICK if quick else TILTS:
+    for tilt in tilts(quick, plant):
         rate = rate_for_tilt(tilt, base.radius, vehicle.gravity)
         for yaw in YAWS_QUICK if quick else YAWS:
             out.append(FamilyMember(tilt, rate, yaw, replace(base, rate=rate, yaw=yaw)))
@@ -157,13 +174,15 @@ def seeded_bracket(seed: float | None, limits: tuple[float, float] = MUJOCO_BRAC
 def parallel_margins(
     jobs_at: Callable[[int, float], Job],
     count: int,
-    steps: int,
+    steps: int | Sequence[int],
     bracket: tuple[float, float] | Sequence[tuple[float, float]],
-    rel_tol: float,
+    rel_tol: float | Sequence[float],
     log: Callable[[str], None] | None = None,
     limits: tuple[float, float] = MUJOCO_BRACKET,
 ) -> list[dict[str, Any]]:
-    """``count`` margin searches at once: search ``i`` at scale ``s`` flies ``jobs_at(i, s)``.
+    """``count`` margin searches at once: search ``i`` at scale ``s`` flies ``jobs_at(i, s)``
+    for ``steps`` plant steps (one count, or one per search) to the tolerance ``rel_tol`` (one,
+    or one per search).
 
     Round 0 flies both edges of each search's ``bracket`` (one for all, or one per search).
     An unstable lower edge moves the bracket down (the edge becomes the upper one, the lower
@@ -183,6 +202,10 @@ def parallel_margins(
         edges = [(float(a), float(b)) for a, b in cast("Sequence[tuple[float, float]]", bracket)]
     if len(edges) != count:
         raise ValueError(f"bracket must be one (lo, hi) or {count} of them, got {len(edges)}")
+    n_steps = [int(steps)] * count if isinstance(steps, (int, np.integer)) else [int(n) for n in steps]
+    tols = [float(rel_tol)] * count if isinstance(rel_tol, (int, float)) else [float(t) for t in rel_tol]
+    if len(n_steps) != count or len(tols) != count:
+        raise ValueError(f"steps and rel_tol must be one value or {count} of them, got {len(n_steps)} and {len(tols)}")
     lo: list[float | None] = [None] * count  # largest scale known stable
     hi: list[float | None] = [None] * count  # smallest scale known unstable
     evals = [0] * count
@@ -192,7 +215,7 @@ def parallel_margins(
     while trials:
         tic = time.perf_counter()
         order = [(i, s) for i, ss in trials.items() for s in ss]
-        res = run_together([jobs_at(i, s) for i, s in order], steps=steps, record_every=None)
+        res = run_together([jobs_at(i, s) for i, s in order], steps=[n_steps[i] for i, _ in order], record_every=None)
         for (i, s), r in zip(order, res):
             evals[i] += 1
             if i not in lowest or s < lowest[i][0]:
@@ -218,7 +241,7 @@ def parallel_margins(
             elif hi_i is None:  # no unstable scale yet: above the highest stable one
                 if li < ceil:
                     trials[i] = [min(ceil, li * 4.0)]
-            elif hi_i / li - 1 > rel_tol:
+            elif hi_i / li - 1 > tols[i]:
                 trials[i] = [math.sqrt(li * hi_i)]
     return [
         {
@@ -239,31 +262,82 @@ def _status(r: Any) -> dict[str, Any]:
     return d
 
 
-def margins_mujoco(
+@dataclass(frozen=True)
+class Searches:
+    """Margin searches to fly on MuJoCo side by side with others (:func:`run_searches`): search
+    ``i`` at scale ``s`` flies ``jobs_at(i, s)`` for ``steps[i]`` plant steps, starting on
+    ``brackets[i]``, to the tolerance ``rel_tol[i]`` (:func:`parallel_margins`)."""
+
+    jobs_at: Callable[[int, float], Job]
+    brackets: list[tuple[float, float]]
+    steps: list[int]
+    rel_tol: list[float]
+
+
+def run_searches(groups: Sequence[Searches], log: Callable[[str], None] | None = None) -> list[list[dict[str, Any]]]:
+    """Every search of every group in one :func:`parallel_margins` (each round flies the trial
+    scales of all the unresolved searches in one MuJoCo batch: a batch's per-period Python
+    work is shared by its copies, so one large batch costs far less than several small ones);
+    the results per group, in order."""
+    index = [(g, i) for g, grp in enumerate(groups) for i in range(len(grp.brackets))]
+    found = parallel_margins(
+        lambda k, s: groups[index[k][0]].jobs_at(index[k][1], s),
+        len(index),
+        [n for grp in groups for n in grp.steps],
+        [b for grp in groups for b in grp.brackets],
+        [t for grp in groups for t in grp.rel_tol],
+        log,
+    )
+    out: list[list[dict[str, Any]]] = [[] for _ in groups]
+    for (g, _), f in zip(index, found):
+        out[g].append(f)
+    return out
+
+
+def _keys(members: Sequence[FamilyMember]) -> list[tuple[str, int, str]]:
+    return [(c, k, sc) for c in COMPENSATIONS for k in range(len(members)) for sc in SCALINGS]
+
+
+def mujoco_searches(
     vehicle: Vehicle,
     members: Sequence[FamilyMember],
     gains: Gains,
     steps: int,
     rel_tol: float,
-    log: Callable[[str], None] | None = None,
+    rel_tol_ki: float,
     seeds: dict[str, list[dict[str, Any]]] | None = None,
-) -> dict[str, list[dict[str, Any]]]:
-    """``[comp]`` -> one row per member: the MuJoCo plant's margins, every search at once
-    (:func:`parallel_margins`; started on brackets around the N-E plant's rows ``seeds`` when
-    given, :func:`seeded_bracket`), and how the nominal-gain run ended (``nominal``)."""
+) -> Searches:
+    """The MuJoCo plant's family searches (all gains to ``rel_tol``, Ki alone to ``rel_tol_ki``),
+    started on brackets around the N-E plant's rows ``seeds`` of the same helix when given
+    (:func:`seeded_bracket`); :func:`mujoco_rows` reads their results."""
     loops = {c: _loop(vehicle, "mujoco", c) for c in COMPENSATIONS}
     starts = [start_state(vehicle, m.helix) for m in members]
-    keys = [(c, k, sc) for c in COMPENSATIONS for k in range(len(members)) for sc in SCALINGS]
+    keys = _keys(members)
     names = dict(zip(SCALINGS, ("margin", "margin_ki")))
-    brackets = [seeded_bracket(seeds[c][k][names[sc]] if seeds else None) for c, k, sc in keys]
+
+    def seed(c: str, k: int, sc: str) -> float | None:
+        if not seeds:
+            return None
+        row = next((r for r in seeds[c] if (r["tilt"], r["yaw"]) == (members[k].tilt, members[k].yaw)), None)
+        return None if row is None else row[names[sc]]
 
     def jobs_at(i: int, s: float) -> Job:
         c, k, sc = keys[i]
         return Job(loops[c], starts[k], members[k].helix, _scale(gains, sc, s))
 
-    found = parallel_margins(jobs_at, len(keys), steps, brackets, rel_tol, log)
+    return Searches(
+        jobs_at,
+        [seeded_bracket(seed(*key)) for key in keys],
+        [steps] * len(keys),
+        [rel_tol if sc == "attitude" else rel_tol_ki for *_, sc in keys],
+    )
+
+
+def mujoco_rows(members: Sequence[FamilyMember], found: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """``[comp]`` -> one row per member from the results of :func:`mujoco_searches`, with how
+    the nominal-gain run ended (``nominal``) when the search flew it."""
     out: dict[str, list[dict[str, Any]]] = {c: [] for c in COMPENSATIONS}
-    by_key = dict(zip(keys, found))
+    by_key = dict(zip(_keys(members), found))
     for c in COMPENSATIONS:
         for k, m in enumerate(members):
             out[c].append(
@@ -281,16 +355,53 @@ def margins_mujoco(
     return out
 
 
+def margins_mujoco(
+    vehicle: Vehicle,
+    members: Sequence[FamilyMember],
+    gains: Gains,
+    steps: int,
+    rel_tol: float,
+    log: Callable[[str], None] | None = None,
+    seeds: dict[str, list[dict[str, Any]]] | None = None,
+    rel_tol_ki: float | None = None,
+) -> dict[str, list[dict[str, Any]]]:
+    """``[comp]`` -> one row per member: the MuJoCo plant's margins, every search at once
+    (:func:`mujoco_searches`, :func:`run_searches`, :func:`mujoco_rows`; Ki alone to
+    ``rel_tol_ki``, default ``rel_tol``)."""
+    searches = mujoco_searches(
+        vehicle, members, gains, steps, rel_tol, rel_tol if rel_tol_ki is None else rel_tol_ki, seeds
+    )
+    (found,) = run_searches([searches], log)
+    return mujoco_rows(members, found)
+
+
+def mujoco_tolerances(quick: bool) -> tuple[float, float]:
+    """MuJoCo's final bracket widths (all gains, Ki alone)."""
+    return (MUJOCO_REL_TOL_QUICK, MUJOCO_REL_TOL_QUICK) if quick else (MUJOCO_REL_TOL, MUJOCO_REL_TOL_KI)
+
+
+def family_steps(quick: bool) -> int:
+    """Plant steps of each run of the family."""
+    return int(round((FAMILY_DURATION_QUICK if quick else FAMILY_DURATION) / CONTROL_SCENARIO["dt"]))
+
+
+def ne_tolerance(quick: bool) -> float:
+    """The N-E plant's final bracket width in the family."""
+    return 2e-3 if quick else 1e-3
+
+
 def settings(quick: bool) -> dict[str, Any]:
     """The family's settings as results.json records them."""
+    all_gains, ki = mujoco_tolerances(quick)
     return {
-        "tilts": list(TILTS_QUICK if quick else TILTS),
+        "tilts": list(tilts(quick)),
+        "tilts_mujoco": list(tilts(quick, "mujoco")),
         "yaws": list(YAWS_QUICK if quick else YAWS),
         "max_tilt": FAMILY_MAX_TILT,
         "duration": FAMILY_DURATION_QUICK if quick else FAMILY_DURATION,
         "mujoco_bracket": list(MUJOCO_BRACKET),
         "mujoco_seed_span": SEED_SPAN,
-        "rel_tol": {"ne": 2e-3 if quick else 1e-3, "mujoco": MUJOCO_REL_TOL_QUICK if quick else MUJOCO_REL_TOL},
+        "rel_tol": {"ne": ne_tolerance(quick), "mujoco": all_gains, "mujoco_ki": ki},
     }
 
 
@@ -305,25 +416,21 @@ def margin_vs_tilt(
     """``results["control"]["margin_vs_tilt"]``: ``[plant][comp]`` -> rows ``{tilt, rate, yaw,
     margin, margin_ki}`` (issue 11's keys) and ``nominal`` (how the nominal-gain run ended:
     status, violation time, saturated samples, on MuJoCo the worst rotor-speed deviation), plus
-    ``wall_time_s[plant]``."""
+    ``wall_time_s[plant]``. (:func:`.closed_loop.run_experiments` flies the same searches, the
+    MuJoCo ones in one batch with its other MuJoCo searches.)"""
     say = log or (lambda _s: None)
-    members = family(vehicle, quick)
-    steps = int(round((FAMILY_DURATION_QUICK if quick else FAMILY_DURATION) / CONTROL_SCENARIO["dt"]))
+    steps = family_steps(quick)
     out: dict[str, Any] = {}
     wall: dict[str, float] = {}
     for plant in plants:
         tic = time.perf_counter()
+        members = family(vehicle, quick, plant)
         if plant == "ne":
-            out[plant] = margins_ne(vehicle, members, gains, steps, rel_tol=2e-3 if quick else 1e-3)
+            out[plant] = margins_ne(vehicle, members, gains, steps, rel_tol=ne_tolerance(quick))
         else:
+            all_gains, ki = mujoco_tolerances(quick)
             out[plant] = margins_mujoco(
-                vehicle,
-                members,
-                gains,
-                steps,
-                rel_tol=MUJOCO_REL_TOL_QUICK if quick else MUJOCO_REL_TOL,
-                log=log,
-                seeds=out.get("ne"),
+                vehicle, members, gains, steps, rel_tol=all_gains, rel_tol_ki=ki, log=log, seeds=out.get("ne")
             )
         wall[plant] = time.perf_counter() - tic
         say(f"[{plant}] margin vs tilt ({len(members)} helices) in {wall[plant]:.1f} s")
