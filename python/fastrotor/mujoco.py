@@ -112,6 +112,11 @@ _SERVO_DAMPING = 2.0
 _SERVO_STIFFNESS = 1.0
 # Default rotor mass as a fraction of the vehicle mass.
 _ROTOR_MASS_FRACTION = 0.01
+#: Without drag, a sample of at least this many copies of a MujocoPlantBatch is one threaded
+#: ``mujoco.rollout`` call; fewer copies step their own MjData (measured at load 16, CPU per
+#: copy and period: 2 copies 1160 us stepped each / 1420 us by rollout, 48 copies 214 / 194 us;
+#: the results are the same either way).
+ROLLOUT_MIN_COPIES = 8
 # Below this command (rad/s) the rotor-speed deviation is measured in rad/s, not relative.
 _SPEED_FLOOR = 1.0
 
@@ -817,10 +822,10 @@ class MujocoPlantBatch:
             raise _invalid_shape("u", f"({self.size}, {pl.n_rotors})", u.shape)
         ua = pl._check_u("u", u[idx], (idx.size, pl.n_rotors))
         t_end = self._state[idx, 0] + pl.substeps * pl.timestep
-        if pl._par.drag.is_zero:
+        if pl._par.drag.is_zero and idx.size >= ROLLOUT_MIN_COPIES:
             target = self._advance_rollout(idx, ua)
         else:
-            target = self._advance_effects(idx, ua)
+            target = self._advance_each(idx, ua)
         speed = self._state[idx][:, self._qvel_at + pl._hinge_dof] * pl._par.hinges
         # MuJoCo resets a copy whose acceleration blew up (mjWARN_BADQACC): its time restarts.
         bad = self._state[idx, 0] < t_end - 0.5 * pl.timestep
@@ -872,11 +877,12 @@ class MujocoPlantBatch:
         self._state[idx] = out[:, -1]
         return self._target(idx, u)
 
-    def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One sample of copies ``idx`` with drag: each copy's MuJoCo steps on its own
-        ``MjData``, the drag (:meth:`MujocoPlant._apply_drag`) from its state at every step."""
+    def _advance_each(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of copies ``idx``, each copy's MuJoCo steps on its own ``MjData`` (with
+        drag, :meth:`MujocoPlant._apply_drag` from its state at every step)."""
         pl = self.plant
         m = pl.model
+        drag = not pl._par.drag.is_zero
         ctrl, means = self._controls(idx, u)
         for k, i in enumerate(idx):
             d = self.data[i]
@@ -884,7 +890,8 @@ class MujocoPlantBatch:
             pl.data = d
             for j in range(pl.substeps):
                 d.ctrl[:] = ctrl[k, j]
-                pl._apply_drag(means[k, j])
+                if drag:
+                    pl._apply_drag(means[k, j])
                 mujoco.mj_step(m, d)
             mujoco.mj_getState(m, d, self._state[i], self._spec)
         pl.data = self.data[0]
