@@ -73,7 +73,7 @@ def test_run_searches_is_each_group_alone():
         tilt_study.Searches(
             lambda i, s, sc=sc: Job(loop, q0, helix, _scale(gains, sc, s)), [(1.0, 64.0)], [steps], [tol]
         )
-        for sc, steps, tol in (("attitude", 2500, 0.02), ("ki", 3500, 0.05))
+        for sc, steps, tol in (("attitude", 7000, 0.02), ("ki", 6000, 0.05))
     ]
     both = tilt_study.run_searches(groups)
     alone = [tilt_study.run_searches([g]) for g in groups]

@@ -283,7 +283,8 @@ def run_experiments(
         plants = [p for p in plants if p != "mujoco"]
     vehicle, helix, gains, q0, duration = scenario_objects(quick)
     steps = int(round(duration / CONTROL_SCENARIO["dt"]))
-    rel_tol = {"ne": 2e-3 if quick else 5e-4, "mujoco": 1e-2}
+    # The nominal helix's final bracket widths (quick: MuJoCo's at the family's 5 %).
+    rel_tol = {"ne": 2e-3 if quick else 5e-4, "mujoco": 5e-2 if quick else 1e-2}
     from .actuator_margins import ActuatorTable
 
     res: dict[str, Any] = {

@@ -449,6 +449,8 @@ PERIODS_QUICK = ((2e-4, 1),)
 #: Run length of the study, s (full, quick): the slowest growth near the limit needs it.
 HOLD_DURATION = 20.0
 HOLD_DURATION_QUICK = 10.0
+#: The searches' final bracket width (full, quick): the claims test 5 % from kp kd.
+HOLD_REL_TOL = {False: 2e-3, True: 1e-2}
 
 
 def continuous_limit(
@@ -489,7 +491,7 @@ def continuous_limit(
                     max_tilt=FAMILY_MAX_TILT,
                     transient=CONTROL_SCENARIO["transient"],
                 )
-                m = loop.margin(q0, Hover(), gains, scaling="ki", duration=duration, rel_tol=2e-3)
+                m = loop.margin(q0, Hover(), gains, scaling="ki", duration=duration, rel_tol=HOLD_REL_TOL[quick])
                 rows.append(
                     {
                         "compensation": c,
