@@ -95,6 +95,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any
 
 import mujoco
@@ -111,6 +112,11 @@ _SERVO_DAMPING = 2.0
 _SERVO_STIFFNESS = 1.0
 # Default rotor mass as a fraction of the vehicle mass.
 _ROTOR_MASS_FRACTION = 0.01
+#: Without drag, a sample of at least this many copies of a MujocoPlantBatch is one threaded
+#: ``mujoco.rollout`` call; fewer copies step their own MjData (measured at load 16, CPU per
+#: copy and period: 2 copies 1160 us stepped each / 1420 us by rollout, 48 copies 214 / 194 us;
+#: the results are the same either way).
+ROLLOUT_MIN_COPIES = 8
 # Below this command (rad/s) the rotor-speed deviation is measured in rad/s, not relative.
 _SPEED_FLOOR = 1.0
 
@@ -705,10 +711,12 @@ class MujocoPlantBatch:
     :meth:`MujocoPlant.step` does (the motor states ``motor_speed`` (size, n_rotors), stepped
     for the whole batch at once); ``motors`` (one :class:`~fastrotor.Motor` per copy, default
     the plant vehicle's) lets the copies differ in their motor (the MuJoCo model does not
-    depend on it).
+    depend on it). Without drag a sample of all copies is one ``mujoco.rollout`` call on
+    ``threads`` threads (default one per core; MuJoCo's thread pool, the GIL released; the
+    results do not depend on it).
     """
 
-    def __init__(self, plant: MujocoPlant, size: int, motors: Any = None) -> None:
+    def __init__(self, plant: MujocoPlant, size: int, motors: Any = None, threads: int | None = None) -> None:
         if not isinstance(plant, MujocoPlant):
             raise TypeError(f"plant must be a fastrotor.mujoco.MujocoPlant, got {type(plant).__name__}")
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
@@ -726,6 +734,13 @@ class MujocoPlantBatch:
         self._bounds = (np.array([[m.speed_min] for m in motors]), np.array([[m.speed_max] for m in motors]))
         self._ideal = np.array([m.is_ideal for m in motors])
         self.data = [plant.data] + [mujoco.MjData(plant.model) for _ in range(size - 1)]
+        if threads is None:
+            threads = os.cpu_count() or 1
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise _invalid("threads", "None or an integer >= 1", threads)
+        #: Threads of each ``mujoco.rollout`` call (MuJoCo's pool, the GIL released): at most
+        #: one per copy, default one per core. The copies' ``MjData`` are its scratch.
+        self.threads = min(threads, size)
         # Every copy's MuJoCo state (mjSTATE_FULLPHYSICS rows: time, qpos, qvel, act, ...). Without
         # drag a sample of all copies is one mujoco.rollout call on these rows (the controls of
         # each MuJoCo step given in advance: the motor does not depend on the frame's state);
@@ -807,10 +822,10 @@ class MujocoPlantBatch:
             raise _invalid_shape("u", f"({self.size}, {pl.n_rotors})", u.shape)
         ua = pl._check_u("u", u[idx], (idx.size, pl.n_rotors))
         t_end = self._state[idx, 0] + pl.substeps * pl.timestep
-        if pl._par.drag.is_zero:
+        if pl._par.drag.is_zero and idx.size >= ROLLOUT_MIN_COPIES:
             target = self._advance_rollout(idx, ua)
         else:
-            target = self._advance_effects(idx, ua)
+            target = self._advance_each(idx, ua)
         speed = self._state[idx][:, self._qvel_at + pl._hinge_dof] * pl._par.hinges
         # MuJoCo resets a copy whose acceleration blew up (mjWARN_BADQACC): its time restarts.
         bad = self._state[idx, 0] < t_end - 0.5 * pl.timestep
@@ -855,15 +870,19 @@ class MujocoPlantBatch:
 
         pl = self.plant
         ctrl, _ = self._controls(idx, u)
-        out, _ = rollout.rollout(pl.model, pl.data, self._state[idx], ctrl, nstep=pl.substeps)
+        data = self.data[0] if self.threads == 1 else self.data[: self.threads]
+        out, _ = rollout.rollout(
+            pl.model, data, self._state[idx], ctrl, nstep=pl.substeps, persistent_pool=self.threads > 1
+        )
         self._state[idx] = out[:, -1]
         return self._target(idx, u)
 
-    def _advance_effects(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One sample of copies ``idx`` with drag: each copy's MuJoCo steps on its own
-        ``MjData``, the drag (:meth:`MujocoPlant._apply_drag`) from its state at every step."""
+    def _advance_each(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of copies ``idx``, each copy's MuJoCo steps on its own ``MjData`` (with
+        drag, :meth:`MujocoPlant._apply_drag` from its state at every step)."""
         pl = self.plant
         m = pl.model
+        drag = not pl._par.drag.is_zero
         ctrl, means = self._controls(idx, u)
         for k, i in enumerate(idx):
             d = self.data[i]
@@ -871,7 +890,8 @@ class MujocoPlantBatch:
             pl.data = d
             for j in range(pl.substeps):
                 d.ctrl[:] = ctrl[k, j]
-                pl._apply_drag(means[k, j])
+                if drag:
+                    pl._apply_drag(means[k, j])
                 mujoco.mj_step(m, d)
             mujoco.mj_getState(m, d, self._state[i], self._spec)
         pl.data = self.data[0]
