@@ -1,6 +1,6 @@
 """Track the helix with sampling MPC (MPPI) on the Newton-Euler plant.
 
-    python examples/mppi_helix.py [--samples 1024] [--horizon 50] [--duration 8] [--seed 0] [--out mppi_helix.png]
+    python examples/mppi_helix.py [--samples 1024] [--horizon 50] [--duration 8] [--seed 0] [--out mppi_helix.png] [--profile]
 
 The controller (:class:`fastrotor.control.MPPI`) predicts with N-E (ode3, 20 ms steps): every
 20 ms it samples ``samples`` input sequences of ``horizon`` steps around its shifted plan and
@@ -10,12 +10,16 @@ the rotor speeds' deviation from hover). The plant is N-E too (ode4, 5 ms steps,
 held over the 4 steps of a control period) started 0.3 m off the helix. Prints the position
 tracking RMSE after the first 2 s, the control rate reached (MPPI steps per second of wall
 time; real time needs 50 Hz) and the machine load; plots x-y and z against the reference.
+``--profile`` also prints where the controller's time goes (cProfile of the MPPI steps: the
+cost rollout in Rust, the noise draw, the in-place arithmetic, the softmin average).
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import os
+import pstats
 import time
 
 import numpy as np
@@ -37,6 +41,7 @@ def main() -> None:
     ap.add_argument("--sigma", type=float, default=8.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", help="plot here (needs matplotlib)")
+    ap.add_argument("--profile", action="store_true", help="print a cProfile of the MPPI steps")
     args = ap.parse_args()
 
     vehicle = fr.Vehicle.preset("paper")
@@ -59,9 +64,14 @@ def main() -> None:
     stepper.read_q(q)
     path = [q[0].copy()]
     spent = 0.0
+    profile = cProfile.Profile() if args.profile else None
     for k in range(steps):
         t0 = time.perf_counter()
+        if profile is not None:
+            profile.enable()
         u = mppi.step(q[0], reference[k : k + h + 1])
+        if profile is not None:
+            profile.disable()
         spent += time.perf_counter() - t0
         stepper.step(u[None, :], PLANT_SUBSTEPS, out=q)
         if stepper.status[0] != fr.Stepper.OK:
@@ -81,6 +91,8 @@ def main() -> None:
         f"{args.samples * h * rate:.3g} model steps/s; real time needs {1 / CONTROL_DT:.0f} Hz)"
     )
     print(f"machine: {os.cpu_count()} cores, load {os.getloadavg()}, kernel {model.kernel}")
+    if profile is not None:
+        pstats.Stats(profile).sort_stats("tottime").print_stats(8)
     if args.out:
         import matplotlib
 

@@ -258,6 +258,38 @@ def test_triangle_inequality_is_enforced_when_the_data_want_to_violate_it():
     assert fit1.at_bound["inertia.zz"]
 
 
+def test_rotor_inertia_fits_inside_j():
+    """n Jr <= J_zz: data from rotors too heavy for the frame (allowed by Vehicle) make a fit of
+    Jr alone stop on the bound J_zz / n; with J_zz fitted too, candidates beyond it are not
+    valid vehicles; a start beyond it is an error naming the constraint."""
+    from fastrotor.identify.parameters import Parametrization
+
+    n, jzz = TRUE.n_rotors, TRUE.inertia[2, 2]
+    heavy = TRUE.replace(rotor_inertia=1.5 * jzz / n)
+    q = flight(heavy, EXCITING, 60)
+    fit = identify.fit_trajectories(fr.Simulator(TRUE, model="ne", dt=DT), np.zeros(12), EXCITING, q, ["rotor_inertia"])
+    assert fit.values["rotor_inertia"] == pytest.approx(jzz / n, rel=1e-9)
+    assert fit.at_bound["rotor_inertia"]
+    # The same data from a feasible Jr just inside the bound: recovered, not at the bound.
+    inside = TRUE.replace(rotor_inertia=0.8 * jzz / n)
+    fit = identify.fit_trajectories(
+        fr.Simulator(TRUE, model="ne", dt=DT), np.zeros(12), EXCITING, flight(inside, EXCITING, 60), ["rotor_inertia"]
+    )
+    assert fit.values["rotor_inertia"] == pytest.approx(0.8 * jzz / n, rel=1e-6)
+    assert not fit.at_bound["rotor_inertia"]
+    # Both fitted: a candidate with n Jr > J_zz is not a valid vehicle, one inside is.
+    p = Parametrization(TRUE, ["inertia.zz", "rotor_inertia"])
+    theta = np.array([[jzz, 0.9 * jzz / n], [jzz, 1.1 * jzz / n], [0.5 * jzz, 0.6 * jzz / n]])
+    _, valid = p.fields(theta)
+    np.testing.assert_array_equal(valid, [True, False, False])
+    with pytest.raises(ValueError, match=r"n Jr <= J_zz"):
+        Parametrization(TRUE, ["rotor_inertia"], x0={"rotor_inertia": 1.1 * jzz / n})
+    with pytest.raises(ValueError, match=r"n Jr <= J_zz"):
+        Parametrization(TRUE, ["rotor_inertia"], bounds={"rotor_inertia": (1.1 * jzz / n, 1.0)})
+    with pytest.raises(ValueError, match=r"n Jr <= J_zz"):
+        Parametrization(heavy, ["inertia.zz"])
+
+
 def test_flat_body_limit_is_reachable_and_bounds_hold():
     flat = TRUE.replace(inertia=[4e-3, 5e-3, 9e-3])  # J_zz = J_xx + J_yy exactly
     q = flight(flat, EXCITING, 50)
@@ -500,5 +532,9 @@ def test_parametrization_derivative_and_physical_region(params):
             j = fields["inertia"][0]
             moments = np.linalg.eigvalsh(np.trace(j) / 2 * np.eye(3) - j)
             assert moments.min() >= -1e-15  # second moments >= 0: the triangle inequalities
-        assert valid[0] or np.linalg.eigvalsh(fields["inertia"][0]).min() <= 0
+        jr = fields["rotor_inertia"][0] if "rotor_inertia" in fields else TRUE.rotor_inertia
+        jzz = fields["inertia"][0][2, 2] if "inertia" in fields else TRUE.inertia[2, 2]
+        assert valid[0] or np.linalg.eigvalsh(fields["inertia"][0]).min() <= 0 or TRUE.n_rotors * jr > jzz
+        if valid[0]:
+            assert TRUE.n_rotors * jr <= jzz  # the rotors' inertia fits inside J
     np.testing.assert_allclose(p.physical(p.z_start[None])[0], p.start)

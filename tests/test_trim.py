@@ -53,3 +53,18 @@ def test_no_trim_is_a_clear_error() -> None:
     )
     with pytest.raises(ValueError, match="allocation"):
         fr.trim(line)
+
+
+@pytest.mark.parametrize("sequence", ["zxz", "zyz", "xyx"])
+def test_proper_euler_level_flight_is_singular_by_name(sequence: str) -> None:
+    """Proper Euler angles put their singularity at eta2 = 0, the level attitude: hover and a
+    vertical climb have no trim in them, an error naming the sequence and the singularity; a
+    tilted condition (forward flight against the drag) trims."""
+    veh = fr.Vehicle.preset("paper")
+    for velocity in [(0.0, 0.0, 0.0), (0.0, 0.0, 1.0)]:
+        with pytest.raises(ValueError, match=rf"sequence.*{sequence}.*singular"):
+            fr.trim(veh, velocity=velocity, sequence=sequence)
+    if sequence[0] == "z":
+        t = fr.trim(veh.replace(drag=DRAG), velocity=(4.0, 0.0, 0.0), sequence=sequence)
+        assert t.residual <= 1e-10
+        assert abs(t.q[4]) > 0.05  # tilted, away from the singularity

@@ -22,7 +22,9 @@
 //! `d eta = W(eta)^-1 vee(R^T dR)`, the definition of `W`).
 //!
 //! Both are batched over rayon ([`jacobians`]); each column is one dual evaluation (`12 + n`,
-//! or `12 + 2 n` with motors).
+//! or `12 + 2 n` with motors), with the seed set and cleared in place; the mixer's dual
+//! columns are built once per batch and the buffers once per rayon work split, so no
+//! evaluation allocates.
 
 use nalgebra::{DMatrix, DVector, SVector, Vector3};
 use num_dual::Dual64;
@@ -38,7 +40,7 @@ use crate::models::{
 use crate::rollout::Simulator;
 use crate::scheme::Tableau;
 use crate::sequence::Trig;
-use crate::vehicle::{Mixer, RigidBody, MAX_MOTOR_ROTORS};
+use crate::vehicle::{Mixer, RigidBody, RotorColumn, MAX_MOTOR_ROTORS};
 
 /// Which map to differentiate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -244,43 +246,74 @@ pub fn jacobians(
         .zip(a.par_chunks_mut(nz * nz))
         .zip(b.par_chunks_mut(nz * n))
         .enumerate()
-        .try_for_each(|(k, ((value, a), b))| {
-            let qk = State::from_column_slice(&q[12 * k..12 * k + 12]);
-            let uk = &u[n * k..n * k + n];
-            let speeds: Vec<f64> = match rotor_speeds {
-                _ if plant.motor.is_ideal() => Vec::new(),
-                Some(s) => s[n * k..n * k + n].to_vec(),
-                None => uk.iter().map(|&c| plant.clamp(c)).collect(),
-            };
-            let wk = match wind {
-                None => [0.0; 3],
-                Some(w) if w.len() == 3 => [w[0], w[1], w[2]],
-                Some(w) => [w[3 * k], w[3 * k + 1], w[3 * k + 2]],
-            };
-            plant.linearize(&qk, &speeds, uk, wk, value, a, b);
-            let finite = value
-                .iter()
-                .chain(a.iter())
-                .chain(b.iter())
-                .all(|x| x.is_finite());
-            if finite {
-                Ok(())
-            } else {
-                Err(Error::invalid(
-                    if batch == 1 {
-                        "q".to_string()
-                    } else {
-                        format!("q[{k}]")
-                    },
-                    format!(
-                        "a state where the {} dynamics are defined (away from the Euler \
-                         singularity of the sequence, where W(eta) is singular)",
-                        sim.config().model
-                    ),
-                    format!("{:?}", qk.as_slice()),
-                ))
-            }
-        })
+        .try_for_each_init(
+            || Scratch::new(n, nz),
+            |scratch, (k, ((value, a), b))| {
+                let qk = State::from_column_slice(&q[12 * k..12 * k + 12]);
+                let uk = &u[n * k..n * k + n];
+                let speeds = &mut scratch.speeds[..nz - 12];
+                match rotor_speeds {
+                    _ if plant.motor.is_ideal() => {}
+                    Some(s) => speeds.copy_from_slice(&s[n * k..n * k + n]),
+                    None => {
+                        for (s, &c) in speeds.iter_mut().zip(uk) {
+                            *s = plant.clamp(c);
+                        }
+                    }
+                }
+                let wk = match wind {
+                    None => [0.0; 3],
+                    Some(w) if w.len() == 3 => [w[0], w[1], w[2]],
+                    Some(w) => [w[3 * k], w[3 * k + 1], w[3 * k + 2]],
+                };
+                plant.linearize(scratch, &qk, uk, wk, value, a, b);
+                let finite = value
+                    .iter()
+                    .chain(a.iter())
+                    .chain(b.iter())
+                    .all(|x| x.is_finite());
+                if finite {
+                    Ok(())
+                } else {
+                    Err(Error::invalid(
+                        if batch == 1 {
+                            "q".to_string()
+                        } else {
+                            format!("q[{k}]")
+                        },
+                        format!(
+                            "a state where the {} dynamics are defined (away from the Euler \
+                             singularity of the sequence, where W(eta) is singular)",
+                            sim.config().model
+                        ),
+                        format!("{:?}", qk.as_slice()),
+                    ))
+                }
+            },
+        )
+}
+
+/// The buffers of one point's evaluations, made once per rayon work split and reused for every
+/// point and column of it: nothing is allocated per evaluation.
+struct Scratch {
+    /// The rotor speeds of `z` (first-order motor; empty slice of it otherwise).
+    speeds: Vec<f64>,
+    /// The command as dual numbers, seeded in place column by column.
+    u: Vec<Dual64>,
+    /// One evaluation's output `(nz,)`, f64 and dual.
+    out: Vec<f64>,
+    out_dual: Vec<Dual64>,
+}
+
+impl Scratch {
+    fn new(n: usize, nz: usize) -> Self {
+        Self {
+            speeds: vec![0.0; nz - 12],
+            u: vec![Dual64::from_re(0.0); n],
+            out: vec![0.0; nz],
+            out_dual: vec![Dual64::from_re(0.0); nz],
+        }
+    }
 }
 
 /// What one evaluation needs, fixed for a batch.
@@ -290,6 +323,9 @@ struct Plant<'a> {
     options: ModelOptions,
     body: RigidBody,
     mixer: &'a Mixer,
+    /// The mixer's columns on `f64` and on the dual numbers, built once per batch.
+    columns: Vec<RotorColumn<f64>>,
+    dual_columns: Vec<RotorColumn<Dual64>>,
     motor: Motor,
     tableau: &'static Tableau,
     dt: f64,
@@ -299,6 +335,27 @@ struct Plant<'a> {
 
 /// The native state and the motor speeds in one vector, as the reference rollout steps them.
 type Augmented<T> = SVector<T, { 12 + MAX_MOTOR_ROTORS }>;
+
+/// The rotor speeds' rates of a first-order motor (at most [`MAX_MOTOR_ROTORS`] rotors, which
+/// `Vehicle::validate` enforces), on the stack; the first `nz - 12` are used.
+type Rates<T> = [T; MAX_MOTOR_ROTORS];
+
+/// A scalar type's copy of the mixer columns (the `f64` ones or the dual ones of a [`Plant`]).
+trait Columns: Real {
+    fn columns<'p>(plant: &'p Plant<'_>) -> &'p [RotorColumn<Self>];
+}
+
+impl Columns for f64 {
+    fn columns<'p>(plant: &'p Plant<'_>) -> &'p [RotorColumn<f64>] {
+        &plant.columns
+    }
+}
+
+impl Columns for Dual64 {
+    fn columns<'p>(plant: &'p Plant<'_>) -> &'p [RotorColumn<Dual64>] {
+        &plant.dual_columns
+    }
+}
 
 impl<'a> Plant<'a> {
     fn new(sim: &'a Simulator, map: Map) -> Result<Self> {
@@ -313,16 +370,19 @@ impl<'a> Plant<'a> {
                 "\"ne-quat\"",
             ));
         }
+        let mixer = sim.mixer();
         Ok(Self {
             map,
             model: cfg.model,
             options: cfg.options,
             body: vehicle.body()?,
-            mixer: sim.mixer(),
+            mixer,
+            columns: mixer.columns_t(),
+            dual_columns: mixer.columns_t(),
             motor: vehicle.motor,
             tableau: cfg.scheme.tableau(),
             dt: cfg.dt,
-            n: sim.mixer().n_rotors(),
+            n: mixer.n_rotors(),
             nz: state_dim(sim),
         })
     }
@@ -332,12 +392,13 @@ impl<'a> Plant<'a> {
     }
 
     /// Value and Jacobians at one point, one dual evaluation per column, into row-major
-    /// `value` `(nz,)`, `a` `(nz, nz)`, `b` `(nz, n)`.
+    /// `value` `(nz,)`, `a` `(nz, nz)`, `b` `(nz, n)`; the rotor speeds in `scratch.speeds`.
+    /// The seeds are set and cleared in place: no evaluation allocates.
     #[allow(clippy::too_many_arguments)]
     fn linearize(
         &self,
+        scratch: &mut Scratch,
         q: &State,
-        speeds: &[f64],
         u: &[f64],
         wind: [f64; 3],
         value: &mut [f64],
@@ -345,17 +406,36 @@ impl<'a> Plant<'a> {
         b: &mut [f64],
     ) {
         let (n, nz) = (self.n, self.nz);
+        let m = nz - 12;
         let hint = q.fixed_rows::<3>(3).into_owned();
+        let speeds = &scratch.speeds[..m];
         // The value on f64 (the dual's value part may differ in the last bit: num-dual divides
         // by multiplying with the reciprocal), so that it is the public f64 path's, bit for bit.
-        let out = self.eval(q, speeds, u, wind, &hint);
-        value.copy_from_slice(&out);
+        self.eval(q, speeds, u, wind, &hint, value);
+        let mut qd = q.map(Dual64::from_re);
+        let mut sd: Rates<Dual64> = [Dual64::from_re(0.0); MAX_MOTOR_ROTORS];
+        for (d, &s) in sd.iter_mut().zip(speeds) {
+            *d = Dual64::from_re(s);
+        }
+        let ud = &mut scratch.u;
+        for (d, &x) in ud.iter_mut().zip(u) {
+            *d = Dual64::from_re(x);
+        }
+        let out = &mut scratch.out_dual;
+        let wd = wind.map(c::<Dual64>);
         for j in 0..nz + n {
-            let seed = |i: usize, x: f64| Dual64::new(x, if i == j { 1.0 } else { 0.0 });
-            let qd = State::from_fn(|i, _| seed(i, q[i]));
-            let sd: Vec<Dual64> = (0..nz - 12).map(|i| seed(12 + i, speeds[i])).collect();
-            let ud: Vec<Dual64> = (0..n).map(|i| seed(nz + i, u[i])).collect();
-            let out = self.eval(&qd, &sd, &ud, wind.map(c::<Dual64>), &hint);
+            let seed = |z: &mut Dual64, eps: f64| z.eps = eps;
+            match j {
+                _ if j < 12 => seed(&mut qd[j], 1.0),
+                _ if j < nz => seed(&mut sd[j - 12], 1.0),
+                _ => seed(&mut ud[j - nz], 1.0),
+            }
+            self.eval(&qd, &sd[..m], ud, wd, &hint, out);
+            match j {
+                _ if j < 12 => seed(&mut qd[j], 0.0),
+                _ if j < nz => seed(&mut sd[j - 12], 0.0),
+                _ => seed(&mut ud[j - nz], 0.0),
+            }
             for (i, o) in out.iter().enumerate() {
                 if j < nz {
                     a[i * nz + j] = o.eps;
@@ -366,128 +446,142 @@ impl<'a> Plant<'a> {
         }
     }
 
-    /// The map at `z = [q, speeds]` under command `u` and the wind, over any real scalar.
-    fn eval<T: Real>(
+    /// The map at `z = [q, speeds]` under command `u` and the wind, over any real scalar,
+    /// into `out` `(nz,)`.
+    fn eval<T: Columns>(
         &self,
         q: &State<T>,
         speeds: &[T],
         u: &[T],
         wind: [T; 3],
         hint: &Vector3<f64>,
-    ) -> Vec<T> {
+        out: &mut [T],
+    ) {
         let body = self.body;
         let opts = self.options;
         match (self.map, self.model) {
             (Map::Continuous, ModelKind::NewtonEuler | ModelKind::NewtonEulerQuat) => {
-                self.continuous(&NewtonEuler::new(body, opts), q, speeds, u, wind)
+                self.continuous(&NewtonEuler::new(body, opts), q, speeds, u, wind, out)
             }
             (Map::Continuous, ModelKind::EulerLagrange) => {
-                self.continuous(&EulerLagrange::new(body, opts), q, speeds, u, wind)
+                self.continuous(&EulerLagrange::new(body, opts), q, speeds, u, wind, out)
             }
-            (Map::Continuous, ModelKind::RevisedEulerLagrange) => {
-                self.continuous(&RevisedEulerLagrange::new(body, opts), q, speeds, u, wind)
-            }
+            (Map::Continuous, ModelKind::RevisedEulerLagrange) => self.continuous(
+                &RevisedEulerLagrange::new(body, opts),
+                q,
+                speeds,
+                u,
+                wind,
+                out,
+            ),
             (Map::Step, ModelKind::NewtonEuler) => {
-                self.step(&NewtonEuler::new(body, opts), q, speeds, u, wind)
+                self.step(&NewtonEuler::new(body, opts), q, speeds, u, wind, out)
             }
             (Map::Step, ModelKind::EulerLagrange) => {
-                self.step(&EulerLagrange::new(body, opts), q, speeds, u, wind)
+                self.step(&EulerLagrange::new(body, opts), q, speeds, u, wind, out)
             }
-            (Map::Step, ModelKind::RevisedEulerLagrange) => {
-                self.step(&RevisedEulerLagrange::new(body, opts), q, speeds, u, wind)
-            }
+            (Map::Step, ModelKind::RevisedEulerLagrange) => self.step(
+                &RevisedEulerLagrange::new(body, opts),
+                q,
+                speeds,
+                u,
+                wind,
+                out,
+            ),
             (Map::Step, ModelKind::NewtonEulerQuat) => {
-                self.step_quat(&NewtonEulerQuat::new(body, opts), q, u, wind, hint)
+                self.step_quat(&NewtonEulerQuat::new(body, opts), q, u, wind, hint, out)
             }
         }
     }
 
-    /// The rotor speeds' rates (first-order motor; empty for the ideal one) and the drive of
+    /// The rotor speeds' rates (first-order motor; unused for the ideal one) and the drive of
     /// the rotors at `speeds` (the command `u` for the ideal motor), in the wind: the
     /// reference rollout's (`Run::integrate_effects`).
-    fn drive<T: Real>(
+    fn drive<T: Columns>(
         &self,
         speeds: &[T],
         u: &[T],
         wind: [T; 3],
-    ) -> (Vec<T>, crate::vehicle::Drive<T>) {
+    ) -> (Rates<T>, crate::vehicle::Drive<T>) {
         let with_rate = self.options.rotor_acceleration;
+        let columns = T::columns(self);
+        let mut rates: Rates<T> = [T::zero(); MAX_MOTOR_ROTORS];
         let mut drive;
-        let rates: Vec<T>;
         if self.motor.is_ideal() {
-            rates = Vec::new();
-            drive = self.mixer.drive_t(|i| u[i], |_| T::zero(), with_rate);
+            drive = self
+                .mixer
+                .drive_t(columns, |i| u[i], |_| T::zero(), with_rate);
         } else {
-            rates = (0..self.n)
-                .map(|i| self.motor.speed_rate_t(u[i], speeds[i]))
-                .collect();
-            drive = self.mixer.drive_t(|i| speeds[i], |i| rates[i], with_rate);
+            for (i, r) in rates.iter_mut().enumerate().take(self.n) {
+                *r = self.motor.speed_rate_t(u[i], speeds[i]);
+            }
+            drive = self
+                .mixer
+                .drive_t(columns, |i| speeds[i], |i| rates[i], with_rate);
         }
         drive.wind = wind;
         (rates, drive)
     }
 
     /// `[q_dot, speeds_dot]`.
-    fn continuous<T: Real, M: Equations>(
+    fn continuous<T: Columns, M: Equations>(
         &self,
         model: &M,
         q: &State<T>,
         speeds: &[T],
         u: &[T],
         wind: [T; 3],
-    ) -> Vec<T> {
+        out: &mut [T],
+    ) {
         let (rates, drive) = self.drive(speeds, u, wind);
-        let mut out = model.q_derivative_t(q, &drive).as_slice().to_vec();
-        out.extend(rates);
-        out
+        out[..12].copy_from_slice(model.q_derivative_t(q, &drive).as_slice());
+        let m = speeds.len();
+        out[12..].copy_from_slice(&rates[..m]);
     }
 
     /// `[q_next, speeds_next]` after one step of the tableau (the reference rollout's step).
-    fn step<T: Real, M: Equations>(
+    fn step<T: Columns, M: Equations>(
         &self,
         model: &M,
         q: &State<T>,
         speeds: &[T],
         u: &[T],
         wind: [T; 3],
-    ) -> Vec<T> {
+        out: &mut [T],
+    ) {
         let m = speeds.len();
         let mut z = Augmented::<T>::zeros();
         z.fixed_rows_mut::<12>(0)
             .copy_from(&model.native_from_q_t(q));
-        for i in 0..m {
-            z[12 + i] = speeds[i];
-        }
+        z.rows_mut(12, m).copy_from_slice(speeds);
         let z = self.tableau.step_t(0.0, self.dt, &z, |_, zs| {
             let x: State<T> = zs.fixed_rows::<12>(0).into_owned();
-            let s: Vec<T> = (0..m).map(|i| zs[12 + i]).collect();
-            let (rates, drive) = self.drive(&s, u, wind);
+            let s: &[T] = &zs.as_slice()[12..12 + m];
+            let (rates, drive) = self.drive(s, u, wind);
             let mut zd = Augmented::<T>::zeros();
             zd.fixed_rows_mut::<12>(0)
                 .copy_from(&model.derivative_t(&x, &drive));
-            for (i, r) in rates.into_iter().enumerate() {
-                zd[12 + i] = r;
-            }
+            zd.rows_mut(12, m).copy_from_slice(&rates[..m]);
             zd
         });
         let x: State<T> = z.fixed_rows::<12>(0).into_owned();
-        let mut out = model.q_from_native_t(&x).as_slice().to_vec();
-        out.extend((0..m).map(|i| z[12 + i]));
-        out
+        out[..12].copy_from_slice(model.q_from_native_t(&x).as_slice());
+        out[12..].copy_from_slice(&z.as_slice()[12..12 + m]);
     }
 
     /// `q_next` of the quaternion model (ideal motor, no drag): the step with the quaternion
     /// renormalized, then canonical `q` with the angles continued from `hint` (the reference's
     /// values), their differential `d eta = W(eta)^-1 vee(R^T dR)` and `p_dot = R v`,
     /// `eta_dot = W(eta)^-1 omega` on the dual numbers.
-    fn step_quat<T: Real>(
+    fn step_quat<T: Columns>(
         &self,
         model: &NewtonEulerQuat,
         q: &State<T>,
         u: &[T],
         wind: [T; 3],
         hint: &Vector3<f64>,
-    ) -> Vec<T> {
+        out: &mut [T],
+    ) {
         let x0 = model.native_from_q_t(q);
         let (_, drive) = self.drive(&[], u, wind);
         let x = model.step_t(self.tableau, 0.0, self.dt, &x0, |_| drive);
@@ -518,9 +612,7 @@ impl<'a> Plant<'a> {
         let w = seq.w_matrix_trig(&Trig::of([eta[0], eta[1], eta[2]]));
         let eta_dot = NewtonEuler::w_inv(&w) * omega;
         let p_dot: Vector3<T> = r * v;
-        crate::models::join(&p, &eta, &p_dot, &eta_dot)
-            .as_slice()
-            .to_vec()
+        out.copy_from_slice(crate::models::join(&p, &eta, &p_dot, &eta_dot).as_slice());
     }
 }
 

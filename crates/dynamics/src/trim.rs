@@ -18,6 +18,10 @@
 //! conditions leave free (the heading; the extra rotors of a hexa- or octocopter) by not moving
 //! along them, from hover (`eta = 0`, every rotor at the hover speed), with a backtracking
 //! line search on `|r|`.
+//!
+//! Proper Euler sequences (`zxz`, `zyz`, ...) put their singularity at `eta2 = 0`, the level
+//! attitude: hover and vertical climbs have no trim in them (an error naming the sequence);
+//! a tilted condition (forward flight against the drag) has one.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -164,6 +168,26 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
             ),
         )
     };
+    // Proper Euler angles (zxz, zyz, xyx, ...) have their singularity at eta2 = 0, which for
+    // them is the level attitude (eta2 is the tilt of the thrust axis): every condition that
+    // flies level (hover, a vertical climb, no horizontal drag force to tilt against) sits on
+    // it, where W(eta) and J_R are singular and no trim exists in these coordinates.
+    let proper_singular = |x: &DVector<f64>| {
+        seq.is_proper()
+            && seq.singularity_distance(&nalgebra::Vector3::new(x[0], x[1], x[2])) < 1e-3
+    };
+    let on_singularity = |x: &DVector<f64>| {
+        Error::invalid(
+            "sequence",
+            format!(
+                "a sequence whose Euler singularity is away from this trim's attitude: for the \
+                 proper Euler sequence {seq} the middle angle is the tilt and eta2 = 0 (level \
+                 flight: hover, a vertical climb) is its singularity, where W(eta) is singular; \
+                 trim with a Tait-Bryan sequence such as zyx"
+            ),
+            format!("{seq}, driven to eta2 = {:e} rad", x[1]),
+        )
+    };
     let mut best = evaluate(&x).map_err(|e| no_trim(format!("no linearization at hover: {e}")))?;
     for iteration in 0..=MAX_ITERATIONS {
         let (r, j) = &best;
@@ -220,6 +244,7 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
                 x = trial;
                 best = next;
             }
+            None if proper_singular(&x) => return Err(on_singularity(&x)),
             None => {
                 return Err(no_trim(format!(
                     "Newton's method stalls at residual {size:e} (tilt {:.3} rad): no nearby \
@@ -228,6 +253,9 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
                 )))
             }
         }
+    }
+    if proper_singular(&x) {
+        return Err(on_singularity(&x));
     }
     Err(no_trim(format!(
         "Newton's method did not converge in {MAX_ITERATIONS} iterations (residual {:e})",

@@ -723,25 +723,32 @@ impl Mixer {
         self.with_rotor_drag(mix(&self.columns, &speed, rate, true), speed)
     }
 
-    /// [`Mixer::drive_with_rate`] (or with `with_rate` false, [`Mixer::drive`]) over any real
-    /// scalar: the same mixer on the dual numbers of [`crate::jacobian`].
-    #[inline]
-    pub(crate) fn drive_t<T: Real>(
-        &self,
-        speed: impl Fn(usize) -> T,
-        rate: impl Fn(usize) -> T,
-        with_rate: bool,
-    ) -> Drive<T> {
-        let columns: Vec<RotorColumn<T>> = self
-            .columns
+    /// The mixer's columns over any real scalar `T` (constants: a dual number's `eps` part
+    /// zero), for [`Mixer::drive_t`]; built once per batch by [`crate::jacobian`].
+    pub(crate) fn columns_t<T: Real>(&self) -> Vec<RotorColumn<T>> {
+        self.columns
             .iter()
             .map(|col| RotorColumn {
                 thrust: c::<T>(col.thrust),
                 moment: col.moment.map(c::<T>),
                 spin: c::<T>(col.spin),
             })
-            .collect();
-        self.with_rotor_drag(mix(&columns, &speed, rate, with_rate), speed)
+            .collect()
+    }
+
+    /// [`Mixer::drive_with_rate`] (or with `with_rate` false, [`Mixer::drive`]) over any real
+    /// scalar: the same mixer on the dual numbers of [`crate::jacobian`], through `columns`
+    /// (this mixer's [`Mixer::columns_t`], passed in so that no evaluation allocates them).
+    #[inline]
+    pub(crate) fn drive_t<T: Real>(
+        &self,
+        columns: &[RotorColumn<T>],
+        speed: impl Fn(usize) -> T,
+        rate: impl Fn(usize) -> T,
+        with_rate: bool,
+    ) -> Drive<T> {
+        debug_assert_eq!(columns.len(), self.columns.len());
+        self.with_rotor_drag(mix(columns, &speed, rate, with_rate), speed)
     }
 
     /// `drive` with the rotor-drag sums `U`, `P`, `Q` of the speeds `speed(i)` (if the vehicle

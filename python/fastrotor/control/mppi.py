@@ -7,7 +7,10 @@ Each control step from the current state ``q``:
 1. ``K = samples`` input sequences ``V_k = clip(U + E_k, u_min, u_max)`` of ``horizon`` rows,
    ``U`` the previous plan shifted by one step (its last row repeated), ``E_k`` Gaussian noise
    of standard deviation ``sigma`` (rad/s, per rotor); sample 0 is ``U`` itself (no noise), so
-   the plan is never worse than keeping it.
+   the plan is never worse than keeping it. Nothing is allocated per step: the noise is drawn
+   into one reused (K, horizon, n) buffer by :attr:`MPPI.NOISE_STREAMS` generators in
+   parallel, scaled, shifted and clipped there in place; the shift of the plan is the previous
+   step's weighted mean added from its second row on (a view, not a copy).
 2. One batched rollout of the ``K`` sequences from ``q`` that returns their
    :class:`fastrotor.QuadraticCost` ``J_k`` (accumulated in Rust, the trajectories not stored;
    a sample that fails, singular or non-finite, costs infinity).
@@ -21,6 +24,8 @@ in ``J`` (``R`` on ``u - u_ref``), as in most quadrotor MPPI implementations.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -87,14 +92,42 @@ class MPPI:
         if not (np.isfinite(self.u_max).all() and (self.u_min >= 0).all() and (self.u_min < self.u_max).all()):
             raise ValueError(f"need 0 <= u_min < u_max, finite (rad/s), got {self.u_min} and {self.u_max}")
         self.threads = threads
+        self._pool: ThreadPoolExecutor | None = None
         self._hover = np.clip(np.full(n, hover), self.u_min, self.u_max)
         self.reset(seed)
 
+    #: The noise is drawn by this many independent generators (``SeedSequence(seed).spawn``),
+    #: each filling a fixed block of samples, on a thread pool (NumPy's generators release the
+    #: GIL while they fill): the draw is the serial part of a step beside the parallel cost
+    #: rollout, and with a fixed count the same seed gives the same commands on any machine.
+    NOISE_STREAMS = 4
+
     def reset(self, seed: int | None = None) -> None:
-        """Start again from a hover plan, with the noise generator seeded by ``seed``."""
-        self.rng = np.random.default_rng(seed)
-        self.plan = np.tile(self._hover, (self.horizon, 1))
-        self.last_costs = np.full(self.samples, np.nan)
+        """Start again from a hover plan, with the noise generators seeded by ``seed``."""
+        K, H, n = self.samples, self.horizon, self.n
+        streams = min(self.NOISE_STREAMS, K)
+        self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(streams)]
+        edges = np.linspace(0, K, streams + 1).round().astype(int)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(min(streams, os.cpu_count() or 1), thread_name_prefix="mppi-noise")
+        # The buffers every step reuses: the sampled sequences (K, H, n), written in place (the
+        # noise drawn into it, scaled, shifted by the plan, clipped), and the weighted mean
+        # (H, n) they make, the next step's plan before its shift. The shift is not a copy:
+        # the next step adds ``mean[1:]`` to the first H - 1 rows and ``mean[-1]`` to the last.
+        self._v = np.empty((K, H, n))
+        self._blocks = [self._v[a:b] for a, b in zip(edges[:-1], edges[1:])]
+        self._mean = np.tile(self._hover, (H, 1))
+        self._shifted = False
+        self._weights = np.empty(K)
+        self._x = np.empty((K, 12))
+        self.last_costs = np.full(K, np.nan)
+
+    @property
+    def plan(self) -> np.ndarray:
+        """The current plan (horizon, n): the warm start of the next step (a new array)."""
+        if not self._shifted:
+            return self._mean.copy()
+        return np.concatenate([self._mean[1:], self._mean[-1:]], axis=0)
 
     def step(self, q: Any, reference: Any = None) -> np.ndarray:
         """The command (n,) rad/s for the next step from state ``q`` (12,); ``reference``: the
@@ -104,24 +137,32 @@ class MPPI:
         if x.shape != (12,) or not np.isfinite(x).all():
             raise ValueError(f"q must be a finite (12,) state, got shape {np.shape(q)}")
         cost = self.cost if reference is None else self.cost.with_reference(reference)
-        K, H, n = self.samples, self.horizon, self.n
-        noise = self.rng.standard_normal((K, H, n))
-        noise *= self.sigma
-        noise[0] = 0.0
-        v = noise
-        v += self.plan
+        v, mean = self._v, self._mean
+        for done in self._pool.map(lambda job: job[0].standard_normal(out=job[1]), zip(self._rngs, self._blocks)):
+            del done  # (re-raises a generator's error)
+        v *= self.sigma
+        v[0] = 0.0
+        if self._shifted:
+            v[:, :-1] += mean[1:]
+            v[:, -1] += mean[-1]
+        else:
+            v += mean
         np.clip(v, self.u_min, self.u_max, out=v)
-        costs = self.sim.rollout(np.broadcast_to(x, (K, 12)), v, cost=cost, on_error="nan", threads=self.threads)
+        self._x[:] = x
+        costs = self.sim.rollout(self._x, v, cost=cost, on_error="nan", threads=self.threads)
         costs = np.where(np.isfinite(costs), costs, np.inf)
         self.last_costs = costs
         best = costs.min()
-        if not np.isfinite(best):
-            # Every sample failed: keep the shifted plan.
-            new = self.plan
-        else:
-            w = np.exp(-(costs - best) / self.temperature)
+        if np.isfinite(best):
+            w = self._weights
+            np.subtract(costs, best, out=w)
+            w *= -1.0 / self.temperature
+            np.exp(w, out=w)
             w /= w.sum()
-            new = np.tensordot(w, v, axes=1)
-        u = new[0].copy()
-        self.plan = np.concatenate([new[1:], new[-1:]], axis=0)
-        return u
+            np.dot(w, v.reshape(self.samples, -1), out=mean.reshape(-1))
+        elif self._shifted:
+            # Every sample failed: keep the shifted plan, which is sample 0 (no noise; within
+            # the limits, a convex combination of clipped sequences, so the clip kept it).
+            mean[:] = v[0]
+        self._shifted = True
+        return mean[0].copy()

@@ -6,6 +6,12 @@ Names (``PARAMETERS``; each a scalar, SI units as :class:`fastrotor.Vehicle`):
 - ``mass``, ``k_thrust``, ``gravity``: > 0, fitted in log coordinates ``z = log(x / x_start)``.
 - ``k_drag`` (b), ``rotor_inertia`` (Jr): >= 0, fitted as ``z = x / scale`` with the bound
   ``z >= 0`` (zero is reachable, unlike in log coordinates).
+- The rotors' inertia fits inside J: ``n Jr <= J_zz`` (each of the ``n`` rotors carries at
+  least ``Jr`` about an axis parallel to body z, and J is the whole vehicle's). With J_zz held
+  (``rotor_inertia`` fitted, no inertia entry) it is the bound ``Jr <= J_zz / n`` (reachable);
+  when J_zz is fitted too it is enforced on the candidates (one violating it is not a valid
+  vehicle: its residuals are NaN, which the fit's trust region steps back from). A start
+  that violates it is a ValueError naming it.
 - ``inertia.xx``, ``inertia.yy``, ``inertia.zz``, ``inertia.xy``, ``inertia.xz``,
   ``inertia.yz`` (``inertia.yx`` etc. are aliases): entries of J. A physical J is one whose
   second-moment matrix ``S = tr(J)/2 I - J`` (``S = integral of r r^T dm``) is positive
@@ -481,6 +487,21 @@ class Parametrization:
                         f"bounds[{self.labels[i]!r}] must lie in the physical range ({rule}), got lower bound {ulo}"
                     )
                 lo, hi = ulo, uhi
+            if qs[0].field == "rotor_inertia" and not any(m[0].field == "inertia" for m in members):
+                # n Jr <= J_zz with J held: a bound.
+                cap = float(row["inertia"][2, 2]) / n
+                if lo > cap:
+                    raise ValueError(
+                        f"bounds[{self.labels[i]!r}]: the rotors' inertia must fit inside J (n Jr <= J_zz, "
+                        f"Jr <= {cap:.6g} kg m^2 for n = {n}, J_zz = {row['inertia'][2, 2]:.6g}), got lower bound {lo}"
+                    )
+                hi = min(hi, cap)
+                if start[i] > cap:
+                    raise ValueError(
+                        "the start violates the physical constraint that the rotors' inertia fits inside J "
+                        f"(n Jr <= J_zz): x0[{self.labels[i]!r}] = {start[i]:.6g} > J_zz / n = {cap:.6g} kg m^2 "
+                        f"(n = {n}, J_zz = {row['inertia'][2, 2]:.6g})"
+                    )
             ranges[i] = (lo, hi)
             if not qs[0].field == "inertia":
                 v = start[i]
@@ -544,10 +565,21 @@ class Parametrization:
                 f"start {start[lab]}"
             )
         self.z_start = np.clip(self.z_start, self.lower, self.upper)
+        self._rotors_in_j = "rotor_inertia" in seen or any(q.field == "inertia" for qs in members for q in qs)
         if np.any(self.lower >= self.upper):
             lab = self._label_of_coordinate(int(np.flatnonzero(self.lower >= self.upper)[0]))
             raise ValueError(f"bounds leave no room for {self.labels[lab]!r}")
         self.start = self.physical(self.z_start[None])[0]
+        if self._rotors_in_j:
+            fields, _ = self.fields(self.start[None], physical_only=True)
+            jr = float(fields.get("rotor_inertia", np.array([base.rotor_inertia]))[0])
+            jzz = float(fields.get("inertia", np.array([base.inertia]))[0][2, 2])
+            if n * jr > jzz:
+                raise ValueError(
+                    "the start violates the physical constraint that the rotors' inertia fits inside J "
+                    f"(n Jr <= J_zz): n = {n}, rotor_inertia = {jr:.6g}, inertia.zz = {jzz:.6g} kg m^2, "
+                    f"n Jr = {n * jr:.6g}; give x0 (or a vehicle) that satisfies it"
+                )
 
     def search_box(self, factor: float) -> tuple[np.ndarray, np.ndarray]:
         """Internal coordinates' ranges for a search: the bounds where both are finite, else
@@ -585,10 +617,12 @@ class Parametrization:
             out[np.ix_(b.labels, range(s.start, s.stop))] = b.derivative(z[s])
         return out
 
-    def fields(self, theta: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    def fields(self, theta: np.ndarray, physical_only: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """Batched :class:`fastrotor.VehicleBatch` fields (only those the parameters touch) for
         physical values ``theta`` (C, n_params), and which rows are valid vehicles (the others
-        carry the base vehicle's values)."""
+        carry the base vehicle's values): the physical constraints of each kind, a positive
+        definite J, and the rotors' inertia inside J (``n Jr <= J_zz``; not checked with
+        ``physical_only``, which also keeps the invalid rows' own values)."""
         c = theta.shape[0]
         theta = np.array(theta, dtype=float)
         for i, qs in enumerate(self.members):
@@ -612,6 +646,13 @@ class Parametrization:
             j = fields["inertia"]
             with np.errstate(invalid="ignore"):
                 valid &= np.array([np.isfinite(x).all() and np.linalg.eigvalsh(x).min() > 0 for x in j])
+        if physical_only:
+            return fields, valid
+        if self._rotors_in_j:
+            jr = fields["rotor_inertia"] if "rotor_inertia" in fields else np.full(c, self.base.rotor_inertia)
+            jzz = fields["inertia"][:, 2, 2] if "inertia" in fields else np.full(c, self.base.inertia[2, 2])
+            with np.errstate(invalid="ignore"):
+                valid &= self.base.n_rotors * jr <= jzz
         for f, arr in fields.items():
             arr[~valid] = self.row[f]
         return fields, valid
