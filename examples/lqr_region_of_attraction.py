@@ -42,7 +42,9 @@ MODELS = ("el", "rel", "ne")
 DRAG = fr.Drag(linear=(0.5, 0.5, 0.5))
 
 
-def design(veh: fr.Vehicle, model: str, dt: float, velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> fr.control.LQR:
+def design(
+    veh: fr.Vehicle, model: str, dt: float, velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> fr.control.LQR:
     """The discrete LQR about the trim at ``velocity`` (hover by default), designed on ``model``."""
     t = fr.trim(veh, velocity=velocity, model=model)
     q_weight = np.array([4.0] * 3 + [2.0] * 3 + [1.0] * 3 + [0.2] * 3)
@@ -74,16 +76,28 @@ def step_response(times: np.ndarray, x: np.ndarray, target: float) -> tuple[floa
 
 
 def fly_ne(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarray, steps: int, dt: float) -> np.ndarray:
-    """Closed loop on the N-E plant, batched: ``q0`` (B, 12) -> states (steps + 1, B, 12)."""
-    plant = fr.Simulator(veh, model="ne", scheme="ode4", dt=dt).stepper(q0)
+    """Closed loop on the N-E plant, batched: ``q0`` (B, 12) -> states (steps + 1, B, 12) (NaN
+    from a failure on). Without drag one ``fr.Stepper``; with drag (which the stepper does not
+    carry yet) one batched one-step rollout per control step."""
+    sim = fr.Simulator(veh, model="ne", scheme="ode4", dt=dt)
     u_max = 2.0 * veh.hover_speed
     out = np.empty((steps + 1,) + q0.shape)
     out[0] = q0
+    plant = sim.stepper(q0) if veh.drag.is_zero else None
+    q = q0.copy()
     for k in range(steps):
-        q = plant.q
+        if plant is not None:
+            q = plant.q
         u = np.clip(ctrl.u_trim - np.nan_to_num(q - reference(ref, k, dt)) @ ctrl.K.T, 0.0, u_max)
-        plant.step(u)
-        out[k + 1] = plant.q
+        if plant is not None:
+            plant.step(u)
+            out[k + 1] = plant.q
+        else:
+            alive = np.isfinite(q).all(axis=1)
+            q = np.full_like(q, np.nan)
+            if alive.any():
+                q[alive] = sim.rollout(out[k][alive], u[alive, None, :], on_error="nan")[:, -1]
+            out[k + 1] = q
     return out
 
 
@@ -107,7 +121,9 @@ def recovered(end: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Which final states (B, 12) are within 5 cm and 0.01 rad of ``ref`` (12,)."""
     err = end - ref
     return (
-        np.isfinite(end).all(axis=1) & (np.abs(err[:, 0:3]).max(axis=1) < 0.05) & (np.abs(err[:, 3:6]).max(axis=1) < 0.01)
+        np.isfinite(end).all(axis=1)
+        & (np.abs(err[:, 0:3]).max(axis=1) < 0.05)
+        & (np.abs(err[:, 3:6]).max(axis=1) < 0.01)
     )
 
 
@@ -156,7 +172,9 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=6.0, help="flight time per start, s")
     parser.add_argument("--dt", type=float, default=0.01, help="control and plant step, s")
     parser.add_argument("--speed", type=float, default=12.0, help="forward speed of the tilted trim, m/s")
-    parser.add_argument("--max-offset", type=float, default=55.0, help="largest roll/pitch offset at the tilted trim, deg")
+    parser.add_argument(
+        "--max-offset", type=float, default=55.0, help="largest roll/pitch offset at the tilted trim, deg"
+    )
     parser.add_argument("--mujoco-grid", type=int, default=15, help="grid of the MuJoCo sweep at the tilted trim")
     args = parser.parse_args()
     veh = fr.Vehicle.preset("paper")

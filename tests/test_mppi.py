@@ -77,3 +77,21 @@ def test_mppi_is_reproducible_with_a_seed_and_checks_input():
         fr.control.MPPI(sim, 5, 10, "cost")  # type: ignore[arg-type,unused-ignore]
     with pytest.raises(ValueError, match="q"):
         fr.control.MPPI(sim, 5, 10, cost).step(np.zeros(11))
+
+
+def test_the_warm_start_is_the_last_mean_shifted_by_one_step():
+    """The plan is kept as the last weighted mean and shifted without a copy (the next step adds
+    its rows 1.. to the samples): with the noise off the next command is the plan's first row
+    and the next plan is the plan shifted once more (its last row repeated)."""
+    mppi = _mppi(samples=64, horizon=10)
+    q = np.zeros(12)
+    q[:3] = [0.3, -0.2, 0.1]
+    mppi.step(q)
+    plan = mppi.plan
+    assert plan.shape == (10, 4) and not np.allclose(plan, PAPER.hover_speed)
+    np.testing.assert_array_equal(plan[-1], plan[-2])  # the last row repeated
+    mppi.sigma[:] = 0.0  # every sample is the shifted plan: the softmin mean is that plan
+    u = mppi.step(q)
+    np.testing.assert_allclose(u, plan[0], rtol=1e-12)
+    np.testing.assert_allclose(mppi.plan, np.concatenate([plan[1:], plan[-1:]]), rtol=1e-12)
+    assert np.isfinite(mppi.last_costs).all()

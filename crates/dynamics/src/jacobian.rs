@@ -300,8 +300,7 @@ struct Scratch {
     speeds: Vec<f64>,
     /// The command as dual numbers, seeded in place column by column.
     u: Vec<Dual64>,
-    /// One evaluation's output `(nz,)`, f64 and dual.
-    out: Vec<f64>,
+    /// One dual evaluation's output `(nz,)` (the f64 one is written into `value`).
     out_dual: Vec<Dual64>,
 }
 
@@ -310,7 +309,6 @@ impl Scratch {
         Self {
             speeds: vec![0.0; nz - 12],
             u: vec![Dual64::from_re(0.0); n],
-            out: vec![0.0; nz],
             out_dual: vec![Dual64::from_re(0.0); nz],
         }
     }
