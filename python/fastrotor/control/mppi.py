@@ -138,6 +138,7 @@ class MPPI:
             raise ValueError(f"q must be a finite (12,) state, got shape {np.shape(q)}")
         cost = self.cost if reference is None else self.cost.with_reference(reference)
         v, mean = self._v, self._mean
+        assert self._pool is not None  # made by reset
         for done in self._pool.map(lambda job: job[0].standard_normal(out=job[1]), zip(self._rngs, self._blocks)):
             del done  # (re-raises a generator's error)
         v *= self.sigma
