@@ -6,8 +6,13 @@ fastrotor: ``fastrotor.envs.HoverVectorEnv`` (``ne-quat``, ``ode3``, dt = 10 ms,
 actions) at B in {1, 64, 1024, 8192}, every vehicle in one Rust call per step; env steps/s is
 ``B x steps / wall time`` including the observation, reward and autoreset work in NumPy, best
 of a few repeats. Peers, side by side in the same run where they import: gym-pybullet-drones'
-``HoverAviary`` (one vehicle per env; B = 1) and crazyflow's batched environment; a peer that
-does not import is skipped with a message saying why.
+``HoverAviary`` (one vehicle per env: its rate at B = 1 is its rate at any B, B envs being B
+processes or B sequential steps) and crazyflow's batched ``DroneReachPos-v0`` (JAX on the CPU,
+through gymnasium's ``JaxToNumpy`` wrapper so that both take and return NumPy arrays, as a
+NumPy policy would; its step is compiled before timing and each timed step waits for the
+result) at every B; a peer that does not import is skipped with a message saying why. The
+table prints fastrotor's rate over each peer's at each B (issue 12's goal at B = 1024: at least
+10x crazyflow, 100x gym-pybullet-drones).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import json
 import os
 import platform
 import time
-from typing import Any
+from typing import Any, Callable
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -68,18 +73,33 @@ def pybullet_drones_rate(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def crazyflow_rate(batch: int, steps: int) -> float:
-    import crazyflow  # noqa: F401  (the import is what is being checked first)
+def crazyflow_rate(batch: int, steps: int, repeats: int) -> float:
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    import crazyflow  # noqa: F401  (registers its environments; the import is checked first)
     import gymnasium
+    from gymnasium.wrappers.vector import JaxToNumpy
 
-    # Its batched position-reaching task (JAX on the CPU; the step compiled before timing).
-    env = gymnasium.make_vec("DroneReachPos-v0", num_envs=batch, device="cpu")
+    # Its batched position-reaching task (JAX on the CPU).
+    try:
+        env = gymnasium.make_vec("DroneReachPos-v0", num_envs=batch, device="cpu")
+    except TypeError:  # versions without the device argument (JAX_PLATFORMS=cpu then decides)
+        env = gymnasium.make_vec("DroneReachPos-v0", num_envs=batch)
+    env = JaxToNumpy(env)
     env.reset(seed=0)
-    env.step(env.action_space.sample())  # compile
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(env.action_space.sample())
-    return batch * steps / (time.perf_counter() - t0)
+    rng = np.random.default_rng(0)
+    shape = env.action_space.shape
+    actions = rng.uniform(-1, 1, (steps,) + shape).astype(np.float32)
+    for k in range(3):
+        env.step(actions[k])  # compile
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(steps):
+            obs = env.step(actions[k])[0]
+        np.asarray(obs)
+        best = min(best, time.perf_counter() - t0)
+    env.close()
+    return batch * steps / best
 
 
 def main() -> None:
@@ -97,19 +117,29 @@ def main() -> None:
         rate = fastrotor_rate(batch, steps, repeats)
         report["fastrotor"][batch] = rate
         print(f"  B = {batch:5d}: {rate:12.4g} env steps/s")
-    print("\npeers:")
-    for name, run in (
-        ("gym-pybullet-drones HoverAviary (B = 1)", lambda: pybullet_drones_rate(500)),
-        ("crazyflow (B = 1024)", lambda: crazyflow_rate(1024, 50)),
-    ):
-        try:
-            rate = run()
-        except Exception as e:  # a peer that does not install or import is reported, not fatal
-            print(f"  {name}: skipped ({type(e).__name__}: {e})")
-            report["peers"][name] = f"skipped: {type(e).__name__}: {e}"
-        else:
-            print(f"  {name}: {rate:12.4g} env steps/s")
-            report["peers"][name] = rate
+    print("\npeers (env steps/s; fastrotor's rate over the peer's in brackets):")
+    peers: dict[str, Callable[[int], float]] = {
+        "gym-pybullet-drones HoverAviary": lambda batch: pybullet_drones_rate(500),
+        "crazyflow DroneReachPos-v0": lambda batch: crazyflow_rate(
+            batch, max(10, min(200, 20_000 // batch)) // (2 if args.quick else 1), repeats
+        ),
+    }
+    for name, run in peers.items():
+        report["peers"][name] = {}
+        single = None
+        for batch in BATCHES:
+            try:
+                # One vehicle per env: gym-pybullet-drones' rate is measured once (B = 1).
+                rate = single if single is not None else run(batch)
+                if name.startswith("gym-pybullet"):
+                    single = rate
+            except Exception as e:  # a peer that does not install or import is reported, not fatal
+                print(f"  {name}: skipped ({type(e).__name__}: {e})")
+                report["peers"][name] = f"skipped: {type(e).__name__}: {e}"
+                break
+            ratio = report["fastrotor"][batch] / rate
+            print(f"  {name}, B = {batch:5d}: {rate:12.4g} env steps/s  [fastrotor {ratio:8.3g}x]")
+            report["peers"][name][batch] = rate
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=1)

@@ -1,6 +1,7 @@
 """fastrotor.Stepper: bit-identical to the rollout of its kernel under the same held inputs
 (reference: every model, B in {1, 5, 64}; the fast lanes: every Euler-angle model, B in
-{1, 5, 64, 300}), out= variants, resets, statuses, threads and bad input."""
+{1, 5, 64, 300}; with first-order motors, drag and wind: every model, three schemes, B in
+{1, 7, 64}, q and motor speeds), out= variants, resets, statuses, threads and bad input."""
 
 from __future__ import annotations
 
@@ -177,13 +178,116 @@ def test_reset_with_vehicles_replaces_the_masked_ones():
     assert a.q[1, 2] < -1e-3  # the heavier one sinks
 
 
-@pytest.mark.parametrize("preset", ["crazyflie", "hummingbird"])
-def test_stepper_refuses_vehicles_with_effects_by_name(preset: str) -> None:
-    # The stepper carries no motors or drag: it must refuse them, not fly them as ideal.
+def _motor_vehicle(preset: str = "paper") -> fr.Vehicle:
+    """``preset`` with first-order motors (bounded above) and every kind of drag."""
+    import dataclasses
+
     veh = fr.Vehicle.preset(preset)
-    sim = fr.Simulator(veh, model="ne", dt=0.002)
-    with pytest.raises(ValueError, match=r"vehicle\.motor\.time_constant"):
-        sim.stepper(np.zeros((2, 12)))
-    plain = fr.Simulator(fr.Vehicle.preset("paper"), model="ne", dt=0.002)
+    return dataclasses.replace(
+        veh,
+        motor=fr.Motor(time_constant=0.03, speed_min=0.0, speed_max=1.01 * veh.hover_speed),
+        drag=fr.Drag(linear=(0.25, 0.25, 0.3), parasitic=(0.01, 0.012, 0.02), rotor=(1e-4, 2e-5)),
+    )
+
+
+MOTOR = _motor_vehicle()
+
+
+@pytest.mark.parametrize("model", fr.ALL_MODELS)
+@pytest.mark.parametrize("scheme", ["ode1", "ode3", "ode5"])
+@pytest.mark.parametrize("batch", [1, 7, 64])
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+def test_stepper_with_motors_drag_and_wind_equals_the_rollout_bit_for_bit(model, scheme, batch, kernel):
+    # ne-quat's stepper runs on the reference path: it equals the reference rollout.
+    if model == "ne-quat":
+        kernel = "reference"
+    sim = fr.Simulator(MOTOR, model=model, scheme=scheme, dt=0.01, kernel=kernel)
+    rng = np.random.default_rng(batch)
+    q0 = _q0(batch)
+    u0 = rng.uniform(0.9, 1.0, (batch, 4)) * HOVER
+    wind = rng.uniform(-2.0, 2.0, (batch, 3))
+    calls = [2, 1, 4, 3]
+    rows = [_speeds(c, batch) for c in range(len(calls))]
+    u = np.concatenate([np.repeat(r[:, None, :], n, axis=1) for r, n in zip(rows, calls)], axis=1)
+    want_q, want_u = sim.rollout(q0, u, rotor_speeds0=u0, wind=wind[:, None, :], return_rotor_speeds=True)
+    st = sim.stepper(q0, rotor_speeds0=u0, wind=wind)
+    assert st.has_motor
+    np.testing.assert_array_equal(st.rotor_speeds, u0)
+    k = 0
+    for r, n in zip(rows, calls):
+        st.step(r, n)
+        k += n
+        assert np.array_equal(st.q, want_q[:, k]), (model, scheme, batch, k)
+        assert np.array_equal(st.rotor_speeds, want_u[:, k]), (model, scheme, batch, k)
+
+
+@pytest.mark.parametrize("model", ["ne", "ne-quat"])
+def test_the_default_rotor_speeds0_is_the_first_command_clamped(model):
+    kernel = "reference" if model == "ne-quat" else "auto"
+    sim = fr.Simulator(MOTOR, model=model, dt=0.01, kernel=kernel)
+    q0 = _q0(3)
+    row = _speeds(0, 3)
+    row[0, 0] = 2.0 * HOVER  # above speed_max: clamped
+    want_q, want_u = sim.rollout(q0, np.repeat(row[:, None], 6, axis=1), return_rotor_speeds=True)
+    st = sim.stepper(q0)
+    assert np.isnan(st.rotor_speeds).all()  # the first command sets them
+    st.step(row, 6)
+    np.testing.assert_array_equal(st.q, want_q[:, -1])
+    np.testing.assert_array_equal(st.rotor_speeds, want_u[:, -1])
+    # A reset without rotor_speeds0 takes the next command again; with them, those.
+    st.reset(np.array([True, False, False]), q0)
+    assert np.isnan(st.rotor_speeds[0]).all() and not np.isnan(st.rotor_speeds[1:]).any()
+    st.reset(np.array([False, True, False]), q0, rotor_speeds0=np.full(4, 0.95 * HOVER))
+    np.testing.assert_array_equal(st.rotor_speeds[1], np.full(4, 0.95 * HOVER))
+
+
+def test_domain_randomized_motor_time_constants_fly_per_trajectory():
+    sim = fr.Simulator(MOTOR, model="ne", dt=0.01)
+    tau = np.array([0.02, 0.05, 0.1])
+    fleet = fr.VehicleBatch.around(MOTOR, 3, motor_time_constant=tau)
+    st = sim.stepper(np.zeros((3, 12)), rotor_speeds0=np.full((3, 4), 0.9 * HOVER), vehicles=fleet)
+    st.step(np.full((3, 4), HOVER), 3)
+    u = st.rotor_speeds[:, 0]
+    assert u[0] > u[1] > u[2] > 0.9 * HOVER  # the faster motor is nearer the command
+    want = sim.rollout(
+        np.zeros((3, 12)),
+        np.full((3, 3, 4), HOVER),
+        rotor_speeds0=np.full((3, 4), 0.9 * HOVER),
+        vehicles=fleet,
+        return_rotor_speeds=True,
+    )[1]
+    np.testing.assert_array_equal(st.rotor_speeds, want[:, -1])
+    # Reset with new time constants (domain randomization per episode).
+    st.reset(
+        np.array([True, False, False]),
+        np.zeros(12),
+        rotor_speeds0=np.full(4, 0.9 * HOVER),
+        vehicles=fr.VehicleBatch.around(MOTOR, 3, motor_time_constant=np.array([0.1, 0.05, 0.1])),
+    )
+    st.step(np.full((3, 4), HOVER), 3)
+    np.testing.assert_array_equal(st.rotor_speeds[0], want[2, -1])
+
+
+def test_bad_motor_input_is_refused_naming_the_argument():
+    sim = fr.Simulator(MOTOR, model="ne", dt=0.01)
+    with pytest.raises(ValueError, match=r"rotor_speeds0.*\(2, 4\)"):
+        sim.stepper(np.zeros((2, 12)), rotor_speeds0=np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"rotor_speeds0\[1, 2\]"):
+        bad = np.full((2, 4), 400.0)
+        bad[1, 2] = -1.0
+        sim.stepper(np.zeros((2, 12)), rotor_speeds0=bad)
+    with pytest.raises(ValueError, match=r"rotor_speeds0.*ideal"):
+        fr.Simulator(PAPER).stepper(np.zeros((2, 12)), rotor_speeds0=np.full((2, 4), 400.0))
+    with pytest.raises(ValueError, match=r"wind"):
+        sim.stepper(np.zeros((2, 12)), wind=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match=r"wind\[0, 1\]"):
+        sim.stepper(np.zeros((2, 12)), wind=np.array([0.0, np.nan, 0.0]))
     with pytest.raises(ValueError, match=r"vehicles\[1\]\.motor\.time_constant"):
-        plain.stepper(np.zeros((2, 12)), vehicles=[fr.Vehicle.preset("paper"), veh])
+        sim.stepper(np.zeros((2, 12)), vehicles=[MOTOR, PAPER])
+    st = sim.stepper(np.zeros((2, 12)))
+    with pytest.raises(ValueError, match=r"rotor_speeds0"):
+        st.reset(np.array([True, True]), np.zeros(12), rotor_speeds0=np.zeros(3))
+    with pytest.raises(ValueError, match=r"vehicles\[0\]\.motor\.time_constant"):
+        st.reset(np.array([True, False]), np.zeros(12), vehicles=[PAPER, PAPER])
+    with pytest.raises(ValueError, match=r"rotor_speeds"):
+        fr.Simulator(PAPER).stepper(np.zeros((2, 12))).rotor_speeds

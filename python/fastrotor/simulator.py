@@ -499,19 +499,38 @@ class Simulator:
         q0: Any,
         rotor_speeds0: Any = None,
         vehicles: VehicleBatch | Sequence[Vehicle] | None = None,
+        wind: Any = None,
     ) -> Stepper:
         """A :class:`fastrotor.Stepper` of B trajectories from ``q0`` ((12,) or (B, 12), finite):
         the state stays in Rust between calls and :meth:`Stepper.step` advances it under speeds
         chosen from the current state. ``vehicles``: one vehicle per trajectory, as in
-        :meth:`rollout`. ``rotor_speeds0`` is the initial motor state of first-order motors,
-        which this vehicle model does not have yet: it must be None."""
-        if rotor_speeds0 is not None:
-            raise ValueError(
-                "rotor_speeds0 needs first-order motors (a motor time constant), which the vehicle "
-                f"model does not have yet: expected None, got {rotor_speeds0!r}"
-            )
+        :meth:`rollout`. Motors, drag and wind as in :meth:`rollout` (docs/design.md section
+        7): with first-order motors ``rotor_speeds0`` ((n_rotors,) or (B, n_rotors) rad/s,
+        finite, >= 0) is the motor state at t = 0 (None: the first step's commands clamped to
+        the motor's bounds, as a rollout's default); ``wind`` a constant wind in the world frame,
+        m/s, (3,) for every trajectory or (B, 3) one each (a rollout's wind may also vary in
+        time; a stepper's is constant per trajectory)."""
         x0 = _states("q0", q0)
-        return Stepper(self._core.stepper(x0, self._fleet(vehicles, x0.shape[0])), self)
+        batch = x0.shape[0]
+        fleet = self._fleet(vehicles, batch)
+        u0 = None
+        if rotor_speeds0 is not None:
+            u0 = _checks.floats("rotor_speeds0", rotor_speeds0)
+            n = self.n_rotors
+            if u0.shape == (n,):
+                u0 = np.broadcast_to(u0, (batch, n))
+            if u0.shape != (batch, n):
+                raise _checks.shape_error("rotor_speeds0", f"({n},) or ({batch}, {n})", u0)
+            u0 = np.ascontiguousarray(u0)
+        w = None
+        if wind is not None:
+            w = _checks.floats("wind", wind)
+            if w.shape == (3,):
+                w = np.broadcast_to(w, (batch, 3))
+            if w.shape != (batch, 3):
+                raise _checks.shape_error("wind", f"(3,) or ({batch}, 3)", w)
+            w = np.ascontiguousarray(w)
+        return Stepper(self._core.stepper(x0, fleet, u0, w), self)
 
     def rollout(
         self,

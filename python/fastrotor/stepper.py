@@ -51,8 +51,14 @@ class Stepper:
       the step at which a trajectory stopped (-1 while running). A stopped trajectory reads NaN
       and is no longer stepped until reset (the ``"ne-quat"`` model never stops at the
       singularity).
-    - :meth:`reset` ``(mask, q0)``: restart the trajectories where ``mask`` (B,) is true from
-      ``q0`` ((12,) for all of them, or (B, 12)) at time 0.
+    - :meth:`reset` ``(mask, q0, rotor_speeds0=None, vehicles=None)``: restart the
+      trajectories where ``mask`` (B,) is true from ``q0`` ((12,) for all of them, or (B, 12))
+      at time 0.
+    - With first-order motors (:attr:`has_motor`), the motor speeds are states integrated with
+      ``q`` (bit-identical to a rollout's ``return_rotor_speeds``): :attr:`rotor_speeds`
+      (B, n_rotors) rad/s (:meth:`read_rotor_speeds` ``(out)``), NaN for a stopped trajectory
+      and, after a reset without ``rotor_speeds0``, until the next step (whose commands,
+      clamped to the motor's bounds, start them, as a rollout's default).
 
     Thread safety: calls from several threads are serialized by a lock inside (each runs whole,
     with the GIL released); they never interleave inside a step.
@@ -70,6 +76,9 @@ class Stepper:
         self.dt: float = core.dt
         #: The engine: "reference", "avx2" or "avx512".
         self.kernel: str = core.kernel
+        #: Whether the vehicles have first-order motors (their speeds are states).
+        self.has_motor: bool = core.has_motor
+        self._step = core.step
 
     def __repr__(self) -> str:
         return f"Stepper(batch={self.batch}, model={self.simulator.model!r}, dt={self.dt})"
@@ -79,7 +88,7 @@ class Stepper:
         (B, n_rotors) rad/s held; with ``out`` (a writable C-contiguous float64 (B, 12) array)
         also write the new canonical ``q`` into it."""
         try:
-            self._core.step(u, steps, out)
+            self._step(u, steps, out)
         except TypeError:
             # Not a float64 array (a list, float32, ...), or a bad steps / out: convert and
             # check, then call again (the error, if any, names the argument).
@@ -95,22 +104,35 @@ class Stepper:
             _checks.integer("steps", steps, minimum=0)
             raise
 
-    def reset(self, mask: Any, q0: Any, vehicles: Any = None) -> None:
+    def reset(self, mask: Any, q0: Any, rotor_speeds0: Any = None, vehicles: Any = None) -> None:
         """Restart the trajectories where ``mask`` ((B,) bool) is true from ``q0`` ((12,) or
-        (B, 12), finite) at time 0 with status ok; the others are untouched. ``vehicles``: a
-        :class:`fastrotor.VehicleBatch` (or sequence) of B vehicles whose masked rows replace
-        those trajectories' vehicles (domain randomization per episode)."""
+        (B, 12), finite) at time 0 with status ok; the others are untouched. With first-order
+        motors, ``rotor_speeds0`` ((n_rotors,) or (B, n_rotors) rad/s, finite, >= 0; the
+        unmasked rows ignored) restarts their motor speeds (None: the next step's commands,
+        clamped, as a rollout's default). ``vehicles``: a :class:`fastrotor.VehicleBatch` (or
+        sequence) of B vehicles whose masked rows replace those trajectories' vehicles (domain
+        randomization per episode, motor time constants included; first-order motors stay
+        first-order)."""
         m = self._mask(mask)
         x = _checks.floats("q0", q0)
         if x.shape == (12,):
             x = np.broadcast_to(x, (self.batch, 12))
         if x.shape != (self.batch, 12):
             raise _checks.shape_error("q0", f"(12,) or ({self.batch}, 12)", x)
+        u0 = None
+        if rotor_speeds0 is not None:
+            u0 = _checks.floats("rotor_speeds0", rotor_speeds0)
+            n = self.n_rotors
+            if u0.shape == (n,):
+                u0 = np.broadcast_to(u0, (self.batch, n))
+            if u0.shape != (self.batch, n):
+                raise _checks.shape_error("rotor_speeds0", f"({n},) or ({self.batch}, {n})", u0)
+            u0 = np.ascontiguousarray(u0)
         if vehicles is not None:
             fleet = self.simulator._fleet(vehicles, self.batch)
             if fleet is not None:
                 self._core.set_vehicles(m, fleet)
-        self._core.reset(m, np.ascontiguousarray(x))
+        self._core.reset(m, np.ascontiguousarray(x), u0)
 
     def _mask(self, mask: Any) -> np.ndarray:
         m = np.asarray(mask)
@@ -129,6 +151,18 @@ class Stepper:
         """Write canonical ``q`` into ``out`` (a writable C-contiguous float64 (B, 12) array)
         and return it."""
         return self._core.read_q(_check_out(out))
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        """Motor speeds (B, n_rotors), rad/s (a copy; NaN rows for stopped trajectories and
+        until the first step after a reset without ``rotor_speeds0``). Only with first-order
+        motors (:attr:`has_motor`)."""
+        return self._core.read_rotor_speeds()
+
+    def read_rotor_speeds(self, out: np.ndarray) -> np.ndarray:
+        """Write :attr:`rotor_speeds` into ``out`` (a writable C-contiguous float64
+        (B, n_rotors) array) and return it."""
+        return self._core.read_rotor_speeds(_check_out(out))
 
     @property
     def time(self) -> np.ndarray:

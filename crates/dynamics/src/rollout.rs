@@ -1376,11 +1376,11 @@ fn pool(n: usize) -> Result<std::sync::Arc<rayon::ThreadPool>> {
 }
 
 /// The motor and the wind of one trajectory (DESIGN.md section 7).
-struct Motion<'a> {
-    motor: &'a Motor,
-    wind: &'a Wind<'a>,
+pub(crate) struct Motion<'a> {
+    pub motor: &'a Motor,
+    pub wind: &'a Wind<'a>,
     /// Motor speeds at `t = 0`, rad/s (unused with the ideal motor).
-    u0: &'a [f64],
+    pub u0: &'a [f64],
 }
 
 /// The step loops of a model: [`Run::integrate`] and [`Run::integrate_effects`] for the
@@ -1540,7 +1540,6 @@ impl Run<'_> {
         out: &mut [f64],
         mut speeds: Option<&mut [f64]>,
     ) -> Result<()> {
-        let with_rate = model.options().rotor_acceleration;
         let check = SampleCheck::<f64>::new(model.options().sequence, self.dt, self.tol);
         let n = motion.u0.len();
         let ideal = motion.motor.is_ideal();
@@ -1573,23 +1572,7 @@ impl Run<'_> {
                 if self.cancel.polled_at(k) {
                     return Err(Error::Cancelled);
                 }
-                let t = k as f64 * self.dt;
-                z = tab.step(t, self.dt, &z, |ts, zs| {
-                    let x: State = zs.fixed_rows::<12>(0).into_owned();
-                    let mut zd = Augmented::zeros();
-                    let drive = self.effects_drive(
-                        input,
-                        motion,
-                        k,
-                        ts,
-                        &zs.as_slice()[12..12 + n],
-                        &mut zd.as_mut_slice()[12..12 + n],
-                        with_rate,
-                    );
-                    zd.fixed_rows_mut::<12>(0)
-                        .copy_from(&model.derivative(&x, &drive));
-                    zd
-                });
+                z = effects_step(model, self.mixer, tab, input, motion, k, self.dt, &z);
                 let step = k + 1;
                 let x: State = z.fixed_rows::<12>(0).into_owned();
                 previous = check.check_state(&x, self.trajectory, step, previous)?;
@@ -1615,39 +1598,6 @@ impl Run<'_> {
         result
     }
 
-    /// The drive at stage time `ts` of step `k` with the effects of DESIGN.md section 7: with
-    /// the ideal motor the commands' (`speeds` and `rates` unused), else the motor speeds
-    /// `speeds` with their rates `u_dot_i = (clamp(u_cmd_i, u_min, u_max) - u_i) / tau_m`
-    /// written into `rates`; the wind at `ts`.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn effects_drive<I: RotorInput>(
-        &self,
-        input: &I,
-        motion: &Motion<'_>,
-        k: usize,
-        ts: f64,
-        speeds: &[f64],
-        rates: &mut [f64],
-        with_rate: bool,
-    ) -> Drive {
-        let motor = motion.motor;
-        let mut drive = if motor.is_ideal() {
-            input.drive(self.mixer, k, ts, with_rate)
-        } else {
-            for i in 0..speeds.len() {
-                rates[i] = motor.speed_rate(input.speed(i, k, ts), speeds[i]);
-            }
-            if with_rate {
-                self.mixer.drive_with_rate(|i| speeds[i], |i| rates[i])
-            } else {
-                self.mixer.drive(|i| speeds[i])
-            }
-        };
-        drive.wind = motion.wind.at(k, ts).into();
-        drive
-    }
-
     /// [`Run::integrate_quat`] with the effects of DESIGN.md section 7, as
     /// [`Run::integrate_effects`]: state `[x, u]`, `x` the 13 components of [`NewtonEulerQuat`]
     /// (the quaternion renormalized after each step, as [`NewtonEulerQuat::step`]), `u` the
@@ -1664,7 +1614,6 @@ impl Run<'_> {
         out: &mut [f64],
         mut speeds: Option<&mut [f64]>,
     ) -> Result<()> {
-        let with_rate = model.options.rotor_acceleration;
         let n = motion.u0.len();
         let ideal = motion.motor.is_ideal();
         let mut slot = 0;
@@ -1695,25 +1644,7 @@ impl Run<'_> {
                 if self.cancel.polled_at(k) {
                     return Err(Error::Cancelled);
                 }
-                let t = k as f64 * self.dt;
-                z = tab.step(t, self.dt, &z, |ts, zs| {
-                    let x: crate::models::QuatState = zs.fixed_rows::<13>(0).into_owned();
-                    let mut zd = QuatAugmented::zeros();
-                    let drive = self.effects_drive(
-                        input,
-                        motion,
-                        k,
-                        ts,
-                        &zs.as_slice()[13..13 + n],
-                        &mut zd.as_mut_slice()[13..13 + n],
-                        with_rate,
-                    );
-                    zd.fixed_rows_mut::<13>(0)
-                        .copy_from(&model.derivative(&x, &drive));
-                    zd
-                });
-                let norm = z.fixed_rows::<4>(3).norm();
-                z.fixed_rows_mut::<4>(3).unscale_mut(norm);
+                z = quat_effects_step(model, self.mixer, tab, input, motion, k, self.dt, &z);
                 let step = k + 1;
                 check_finite(z.as_slice(), self.trajectory, step, self.dt)?;
                 let x: crate::models::QuatState = z.fixed_rows::<13>(0).into_owned();
@@ -1778,6 +1709,114 @@ impl Run<'_> {
         }
         result
     }
+}
+
+/// One step of [`Run::integrate_effects`] (and of the stepper's reference path with the
+/// effects, `stepper.rs`): the state `z = [x, u]` (native state, then the `motion.u0.len()`
+/// motor speeds) at step `k` advanced by the tableau under `input`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn effects_step<M: Model, I: RotorInput>(
+    model: &M,
+    mixer: &Mixer,
+    tab: &Tableau,
+    input: &I,
+    motion: &Motion<'_>,
+    k: usize,
+    dt: f64,
+    z: &Augmented,
+) -> Augmented {
+    let n = motion.u0.len();
+    let with_rate = model.options().rotor_acceleration;
+    tab.step(k as f64 * dt, dt, z, |ts, zs| {
+        let x: State = zs.fixed_rows::<12>(0).into_owned();
+        let mut zd = Augmented::zeros();
+        let drive = effects_drive(
+            mixer,
+            input,
+            motion,
+            k,
+            ts,
+            &zs.as_slice()[12..12 + n],
+            &mut zd.as_mut_slice()[12..12 + n],
+            with_rate,
+        );
+        zd.fixed_rows_mut::<12>(0)
+            .copy_from(&model.derivative(&x, &drive));
+        zd
+    })
+}
+
+/// One step of [`Run::integrate_quat_effects`] (and of the stepper's, as [`effects_step`]):
+/// `z = [x, u]`, `x` the 13 components of [`NewtonEulerQuat`], the quaternion renormalized
+/// after the step.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn quat_effects_step<I: RotorInput>(
+    model: &NewtonEulerQuat,
+    mixer: &Mixer,
+    tab: &Tableau,
+    input: &I,
+    motion: &Motion<'_>,
+    k: usize,
+    dt: f64,
+    z: &QuatAugmented,
+) -> QuatAugmented {
+    let n = motion.u0.len();
+    let with_rate = model.options.rotor_acceleration;
+    let mut z = tab.step(k as f64 * dt, dt, z, |ts, zs| {
+        let x: crate::models::QuatState = zs.fixed_rows::<13>(0).into_owned();
+        let mut zd = QuatAugmented::zeros();
+        let drive = effects_drive(
+            mixer,
+            input,
+            motion,
+            k,
+            ts,
+            &zs.as_slice()[13..13 + n],
+            &mut zd.as_mut_slice()[13..13 + n],
+            with_rate,
+        );
+        zd.fixed_rows_mut::<13>(0)
+            .copy_from(&model.derivative(&x, &drive));
+        zd
+    });
+    let norm = z.fixed_rows::<4>(3).norm();
+    z.fixed_rows_mut::<4>(3).unscale_mut(norm);
+    z
+}
+
+/// The drive at stage time `ts` of step `k` with the effects of DESIGN.md section 7: with
+/// the ideal motor the commands' (`speeds` and `rates` unused), else the motor speeds
+/// `speeds` with their rates `u_dot_i = (clamp(u_cmd_i, u_min, u_max) - u_i) / tau_m`
+/// written into `rates`; the wind at `ts`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn effects_drive<I: RotorInput>(
+    mixer: &Mixer,
+    input: &I,
+    motion: &Motion<'_>,
+    k: usize,
+    ts: f64,
+    speeds: &[f64],
+    rates: &mut [f64],
+    with_rate: bool,
+) -> Drive {
+    let motor = motion.motor;
+    let mut drive = if motor.is_ideal() {
+        input.drive(mixer, k, ts, with_rate)
+    } else {
+        for i in 0..speeds.len() {
+            rates[i] = motor.speed_rate(input.speed(i, k, ts), speeds[i]);
+        }
+        if with_rate {
+            mixer.drive_with_rate(|i| speeds[i], |i| rates[i])
+        } else {
+            mixer.drive(|i| speeds[i])
+        }
+    };
+    drive.wind = motion.wind.at(k, ts).into();
+    drive
 }
 
 /// A non-finite error at `step` if any of `x` is not finite.

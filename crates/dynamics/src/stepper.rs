@@ -14,7 +14,16 @@
 //! calls and are advanced by the rollout kernels' own code (`rollout/stepping.rs`), bit-identical
 //! to a fast-kernel rollout; on the reference path (`kernel = Reference`, and always for
 //! `ne-quat`, which has no fast kernel yet) one trajectory at a time through `models/*.rs`,
-//! bit-identical to a reference rollout. The stepper has no motor or wind yet.
+//! bit-identical to a reference rollout.
+//!
+//! The effects of docs/design.md section 7 ride along as in a rollout: first-order motors (the
+//! motor speeds are states, integrated with `q` by the same scheme; [`Stepper::read_rotor_speeds`]),
+//! rotor, parasitic and linear drag, and a wind, which here is **constant per trajectory**
+//! (a rollout's may also be held per step or sinusoidal; for stepping, where the caller
+//! decides each call, a constant wind per trajectory is enough). The motor speeds at `t = 0`
+//! are given, or (as a rollout's default) the first command of the next call, clamped to the
+//! motor's bounds. Stepping stays bit-identical to
+//! [`Simulator::rollout_batch_with_into`] with the same held rows, `rotor_speeds0` and wind.
 //!
 //! A trajectory that reaches the Euler singularity (models with Euler angles) or a non-finite
 //! state stops: its [`Status`] names the step, its `q` reads NaN (as a rollout's
@@ -22,6 +31,7 @@
 
 use rayon::prelude::*;
 
+use crate::effects::Wind;
 use crate::error::{Error, Result};
 use crate::input::{check_speeds, RotorInput};
 use crate::models::{
@@ -29,8 +39,11 @@ use crate::models::{
     State,
 };
 #[cfg(target_arch = "x86_64")]
-use crate::rollout::stepping::{lane_kernel, LaneStepper, Settings};
-use crate::rollout::{check_finite, Kernel, SampleCheck, SimConfig, Simulator};
+use crate::rollout::stepping::{lane_kernel, Effects, LaneStepper, Settings};
+use crate::rollout::{
+    check_finite, effects_step, quat_effects_step, Augmented, Kernel, Motion, QuatAugmented,
+    SampleCheck, SimConfig, Simulator,
+};
 use crate::scheme::Tableau;
 use crate::vehicle::{Mixer, RigidBody, Vehicle};
 
@@ -95,10 +108,69 @@ struct Slot<X> {
     status: Status,
 }
 
+/// The reference path's trajectories: without the effects, the models' native states; with
+/// them (`Fx`), `[x, u]` as a reference rollout with the effects holds them.
 #[derive(Clone, Debug)]
 enum Slots {
     Euler(Vec<Slot<State>>),
     Quat(Vec<Slot<QuatState>>),
+    EulerFx(Vec<Slot<Augmented>>),
+    QuatFx(Vec<Slot<QuatAugmented>>),
+}
+
+impl Slots {
+    fn len(&self) -> usize {
+        match self {
+            Slots::Euler(s) => s.len(),
+            Slots::Quat(s) => s.len(),
+            Slots::EulerFx(s) => s.len(),
+            Slots::QuatFx(s) => s.len(),
+        }
+    }
+
+    fn trajectory(&self, b: usize) -> (usize, Status) {
+        match self {
+            Slots::Euler(s) => (s[b].step, s[b].status),
+            Slots::Quat(s) => (s[b].step, s[b].status),
+            Slots::EulerFx(s) => (s[b].step, s[b].status),
+            Slots::QuatFx(s) => (s[b].step, s[b].status),
+        }
+    }
+
+    /// The same trajectories with the effects (`fx`) or without: the native states carried
+    /// over (the motor speeds, which only a vehicle with motors has, start at zero).
+    fn with_effects(self, fx: bool) -> Self {
+        fn moved<X, Y: Copy>(s: Vec<Slot<X>>, y: impl Fn(&X) -> Y) -> Vec<Slot<Y>> {
+            s.into_iter()
+                .map(|s| Slot {
+                    x: y(&s.x),
+                    q: s.q,
+                    measure: s.measure,
+                    step: s.step,
+                    status: s.status,
+                })
+                .collect()
+        }
+        match (self, fx) {
+            (Slots::Euler(s), true) => Slots::EulerFx(moved(s, |x| {
+                let mut z = Augmented::zeros();
+                z.fixed_rows_mut::<12>(0).copy_from(x);
+                z
+            })),
+            (Slots::Quat(s), true) => Slots::QuatFx(moved(s, |x| {
+                let mut z = QuatAugmented::zeros();
+                z.fixed_rows_mut::<13>(0).copy_from(x);
+                z
+            })),
+            (Slots::EulerFx(s), false) => {
+                Slots::Euler(moved(s, |z| z.fixed_rows::<12>(0).into_owned()))
+            }
+            (Slots::QuatFx(s), false) => {
+                Slots::Quat(moved(s, |z| z.fixed_rows::<13>(0).into_owned()))
+            }
+            (same, _) => same,
+        }
+    }
 }
 
 /// Rotor speeds held for as long as a call lasts.
@@ -149,6 +221,15 @@ pub struct Stepper {
     /// Per-trajectory bodies, mixers and vehicles (domain randomization), or none for the
     /// shared vehicle.
     fleet: Option<Vec<(RigidBody, Mixer, Vehicle)>>,
+    /// The constant wind of each trajectory, world frame, m/s (empty: calm).
+    winds: Vec<[f64; 3]>,
+    /// First-order motors (every vehicle's, or none): the motor speeds are states.
+    motor: bool,
+    /// The trajectories whose motor speeds the next call sets to its commands, clamped (reset
+    /// without `rotor_speeds0`, as a rollout's default).
+    pending: Vec<bool>,
+    /// Their count (0: nothing to do before a call).
+    n_pending: usize,
     engine: Engine,
 }
 
@@ -164,40 +245,46 @@ enum Engine {
     Lanes(Box<LaneStepper>, Kernel),
 }
 
-/// The stepper carries none of the effects of docs/design.md section 7 yet: a vehicle with a
-/// first-order motor or drag is refused by name (`name` its argument) rather than flown
-/// without them (rollouts carry every effect).
-fn check_no_effects(name: &str, v: &Vehicle) -> Result<()> {
-    if !v.motor.is_ideal() {
-        return Err(Error::invalid(
-            format!("{name}.motor.time_constant"),
-            "0: the stepper has ideal motors only (rollouts carry first-order motors)",
-            v.motor.time_constant,
-        ));
+/// Whether a vehicle has any effect of docs/design.md section 7 (a first-order motor, drag).
+fn has_effects(v: &Vehicle) -> bool {
+    !v.motor.is_ideal() || !v.drag.is_zero()
+}
+
+/// The motor speeds of the first call: rotor `i`'s command clamped to the motor's bounds (a
+/// rollout's default `rotor_speeds0`).
+fn first_speeds(v: &Vehicle, command: &[f64], out: &mut [f64]) {
+    for (o, u) in out.iter_mut().zip(command) {
+        *o = u.clamp(v.motor.speed_min, v.motor.speed_max);
     }
-    if !v.drag.is_zero() {
-        return Err(Error::invalid(
-            format!("{name}.drag"),
-            "no drag: the stepper carries none yet (rollouts do)",
-            format!("{:?}", v.drag),
-        ));
-    }
-    Ok(())
 }
 
 impl Simulator {
     /// A [`Stepper`] of `q0.len()` trajectories from `q0`, flying this simulator's vehicle or,
     /// with `vehicles`, `vehicles[b]` for trajectory `b` (validated as in
-    /// [`Simulator::rollout_batch_vehicles`]). `q0` must be finite.
+    /// [`Simulator::rollout_batch_vehicles`]). `q0` must be finite. Calm, and with first-order
+    /// motors their speeds at `t = 0` the first call's commands: [`Simulator::stepper_with`]
+    /// sets them and the wind.
     pub fn stepper(&self, q0: &[State], vehicles: Option<&[Vehicle]>) -> Result<Stepper> {
-        check_no_effects("vehicle", self.vehicle())?;
+        self.stepper_with(q0, vehicles, None, &[])
+    }
+
+    /// [`Simulator::stepper`] with the motor speeds at `t = 0` `rotor_speeds0` (row-major
+    /// `(batch, n_rotors)`, rad/s, finite and `>= 0`; only with first-order motors; `None`:
+    /// the first call's commands clamped to the motor's bounds, as a rollout's default) and a
+    /// constant wind per trajectory `winds` (world frame, m/s, finite: none for calm, one for
+    /// every trajectory, or `batch`).
+    pub fn stepper_with(
+        &self,
+        q0: &[State],
+        vehicles: Option<&[Vehicle]>,
+        rotor_speeds0: Option<&[f64]>,
+        winds: &[[f64; 3]],
+    ) -> Result<Stepper> {
+        let batch = q0.len();
         let fleet = match vehicles {
             None => None,
             Some(v) => {
-                for (b, v) in v.iter().enumerate() {
-                    check_no_effects(&format!("vehicles[{b}]"), v)?;
-                }
-                let bodies = self.fleet_bodies(v, q0.len())?;
+                let bodies = self.fleet_bodies(v, batch)?;
                 Some(
                     bodies
                         .into_iter()
@@ -207,16 +294,63 @@ impl Simulator {
                 )
             }
         };
-        let config = *self.config();
-        let slots = if config.model.has_euler_singularity() {
-            Slots::Euler(vec![empty(State::zeros()); q0.len()])
-        } else {
-            Slots::Quat(vec![empty(QuatState::zeros()); q0.len()])
+        let motor = !vehicles.map_or(self.vehicle(), |v| &v[0]).motor.is_ideal();
+        if let Some(v) = vehicles {
+            if let Some(b) = v.iter().position(|v| v.motor.is_ideal() == motor) {
+                return Err(Error::invalid(
+                    format!("vehicles[{b}].motor.time_constant"),
+                    format!(
+                        "{} as vehicles[0] (one batch has first-order motors or ideal ones, not both)",
+                        if motor { "> 0" } else { "0" }
+                    ),
+                    v[b].motor.time_constant,
+                ));
+            }
+        }
+        let winds: Vec<[f64; 3]> = match winds.len() {
+            0 => Vec::new(),
+            1 => vec![winds[0]; batch],
+            k if k == batch => winds.to_vec(),
+            k => {
+                return Err(Error::shape(
+                    "wind",
+                    format!("(3,) or ({batch}, 3)"),
+                    format!("({k}, 3)"),
+                ))
+            }
         };
+        for (b, w) in winds.iter().enumerate() {
+            if let Some(j) = w.iter().position(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    format!("wind[{b}, {j}]"),
+                    "a finite number",
+                    w[j],
+                ));
+            }
+        }
+        let config = *self.config();
         let body = self.vehicle().body()?;
-        let mut engine = Engine::Reference(slots);
+        let mut stepper = Stepper {
+            config,
+            body,
+            mixer: self.mixer().clone(),
+            vehicle: self.vehicle().clone(),
+            fleet,
+            winds,
+            motor,
+            pending: vec![motor; batch],
+            n_pending: if motor { batch } else { 0 },
+            engine: Engine::Reference(Slots::Euler(Vec::new())),
+        };
+        let fx = stepper.fx();
+        let slots = if config.model.has_euler_singularity() {
+            Slots::Euler(vec![empty(State::zeros()); batch])
+        } else {
+            Slots::Quat(vec![empty(QuatState::zeros()); batch])
+        };
+        stepper.engine = Engine::Reference(slots.with_effects(fx));
         #[cfg(target_arch = "x86_64")]
-        if let Some(kernel) = lane_kernel(self.kernel(), config.model, q0.len()) {
+        if let Some(kernel) = lane_kernel(self.kernel(), config.model, batch) {
             check_finite_rows(q0)?;
             let settings = Settings {
                 model: config.model,
@@ -225,23 +359,25 @@ impl Simulator {
                 tol: config.singularity_tolerance,
                 tableau: config.scheme.tableau(),
             };
-            let vehicle = |b: usize| match &fleet {
+            let s = &stepper;
+            let vehicle = |b: usize| match &s.fleet {
                 Some(f) => (&f[b].0, &f[b].2),
-                None => (&body, self.vehicle()),
+                None => (&s.body, &s.vehicle),
             };
-            let lanes = LaneStepper::new(settings, kernel, q0, &vehicle, fleet.is_some());
-            engine = Engine::Lanes(Box::new(lanes), kernel);
+            let effects = Effects {
+                on: fx,
+                motor,
+                winds: &s.winds,
+            };
+            let lanes =
+                LaneStepper::new(settings, kernel, q0, &vehicle, s.fleet.is_some(), &effects);
+            stepper.engine = Engine::Lanes(Box::new(lanes), kernel);
         }
-        let mut stepper = Stepper {
-            config,
-            body,
-            mixer: self.mixer().clone(),
-            vehicle: self.vehicle().clone(),
-            fleet,
-            engine,
-        };
         if let Engine::Reference(_) = stepper.engine {
-            stepper.reset(&vec![true; q0.len()], q0)?;
+            stepper.reset(&vec![true; batch], q0)?;
+        }
+        if let Some(u0) = rotor_speeds0 {
+            stepper.set_rotor_speeds(&vec![true; batch], u0)?;
         }
         Ok(stepper)
     }
@@ -282,8 +418,7 @@ impl Stepper {
     /// Number of trajectories.
     pub fn batch(&self) -> usize {
         match &self.engine {
-            Engine::Reference(Slots::Euler(s)) => s.len(),
-            Engine::Reference(Slots::Quat(s)) => s.len(),
+            Engine::Reference(s) => s.len(),
             #[cfg(target_arch = "x86_64")]
             Engine::Lanes(l, _) => l.batch(),
         }
@@ -302,11 +437,113 @@ impl Stepper {
     /// Steps taken since the reset and status of trajectory `b`.
     fn trajectory(&self, b: usize) -> (usize, Status) {
         match &self.engine {
-            Engine::Reference(Slots::Euler(s)) => (s[b].step, s[b].status),
-            Engine::Reference(Slots::Quat(s)) => (s[b].step, s[b].status),
+            Engine::Reference(s) => s.trajectory(b),
             #[cfg(target_arch = "x86_64")]
             Engine::Lanes(l, _) => l.trajectory(b),
         }
+    }
+
+    /// The vehicle of trajectory `b`.
+    fn vehicle_of(&self, b: usize) -> &Vehicle {
+        self.fleet.as_ref().map_or(&self.vehicle, |f| &f[b].2)
+    }
+
+    /// Whether the batch flies with any effect of docs/design.md section 7 (motors, drag,
+    /// wind): then it runs on the kernels with the effects, as a rollout would.
+    fn fx(&self) -> bool {
+        let drag = match &self.fleet {
+            None => has_effects(&self.vehicle),
+            Some(f) => f.iter().any(|(_, _, v)| has_effects(v)),
+        };
+        drag || !self.winds.is_empty()
+    }
+
+    /// Whether the vehicles have first-order motors (then [`Stepper::read_rotor_speeds`]
+    /// reads their speeds).
+    pub fn has_motor(&self) -> bool {
+        self.motor
+    }
+
+    /// Sets the motor speeds of the trajectories `b` with `mask[b]` to
+    /// `rotor_speeds[b n .. b n + n]` (row-major `(batch, n_rotors)`, rad/s, finite and
+    /// `>= 0`; the unmasked rows are ignored). Only for vehicles with first-order motors.
+    pub fn set_rotor_speeds(&mut self, mask: &[bool], rotor_speeds: &[f64]) -> Result<()> {
+        let (batch, n) = (self.batch(), self.n_rotors());
+        self.check_rotor_speeds(rotor_speeds)?;
+        if mask.len() != batch {
+            return Err(Error::shape(
+                "mask",
+                format!("({batch},)"),
+                format!("({},)", mask.len()),
+            ));
+        }
+        for (p, _) in self
+            .pending
+            .iter_mut()
+            .zip(mask)
+            .filter(|(p, m)| **p && **m)
+        {
+            *p = false;
+            self.n_pending -= 1;
+        }
+        match &mut self.engine {
+            Engine::Reference(Slots::EulerFx(s)) => set_rows(s, 12, mask, rotor_speeds, n),
+            Engine::Reference(Slots::QuatFx(s)) => set_rows(s, 13, mask, rotor_speeds, n),
+            Engine::Reference(_) => unreachable!("first-order motors run with the effects"),
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => lanes.set_rotor_speeds(mask, rotor_speeds),
+        }
+        Ok(())
+    }
+
+    /// Writes the motor speeds of every trajectory (rad/s, row-major `(batch, n_rotors)`)
+    /// into `out`: NaN rows for stopped trajectories and for those whose speeds the next
+    /// call's commands will set (reset without `rotor_speeds0`). Only with first-order motors.
+    pub fn read_rotor_speeds(&self, out: &mut [f64]) -> Result<()> {
+        let (batch, n) = (self.batch(), self.n_rotors());
+        if !self.motor {
+            return Err(Error::invalid(
+                "rotor_speeds",
+                "a vehicle with first-order motors (motor.time_constant > 0)",
+                "ideal motors, whose speeds are the commands",
+            ));
+        }
+        if out.len() != batch * n {
+            return Err(Error::shape(
+                "out",
+                format!("({batch}, {n})"),
+                format!("{} values", out.len()),
+            ));
+        }
+        fn rows<X: std::ops::Index<usize, Output = f64>>(
+            s: &[Slot<X>],
+            from: usize,
+            out: &mut [f64],
+            n: usize,
+        ) {
+            for (o, s) in out.chunks_exact_mut(n).zip(s) {
+                for (r, o) in o.iter_mut().enumerate() {
+                    *o = if s.status == Status::Ok {
+                        s.x[from + r]
+                    } else {
+                        f64::NAN
+                    };
+                }
+            }
+        }
+        match &self.engine {
+            Engine::Reference(Slots::EulerFx(s)) => rows(s, 12, out, n),
+            Engine::Reference(Slots::QuatFx(s)) => rows(s, 13, out, n),
+            Engine::Reference(_) => unreachable!("first-order motors run with the effects"),
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => lanes.read_rotor_speeds(out),
+        }
+        for (b, o) in out.chunks_exact_mut(n).enumerate() {
+            if self.pending[b] {
+                o.fill(f64::NAN);
+            }
+        }
+        Ok(())
     }
 
     /// Number of rotors of every vehicle (the width of a row of speeds).
@@ -322,8 +559,64 @@ impl Stepper {
     /// Restarts the trajectories `b` with `mask[b]` from `q0[b]` at time 0 with status ok
     /// (`mask` and `q0` of length `batch`; the others are untouched). `q0[b]` must be finite; a
     /// `q0[b]` at the Euler singularity of an Euler-angle model starts stopped, singular at
-    /// step 0, as a rollout from it would.
+    /// step 0, as a rollout from it would. With first-order motors the next call's commands
+    /// set the motor speeds (clamped, as a rollout's default); [`Stepper::reset_with`] sets
+    /// them.
     pub fn reset(&mut self, mask: &[bool], q0: &[State]) -> Result<()> {
+        self.reset_with(mask, q0, None)
+    }
+
+    /// [`Stepper::reset`] with the motor speeds of the masked trajectories `rotor_speeds0`
+    /// (as in [`Stepper::set_rotor_speeds`]; `None`: the next call's commands, clamped).
+    pub fn reset_with(
+        &mut self,
+        mask: &[bool],
+        q0: &[State],
+        rotor_speeds0: Option<&[f64]>,
+    ) -> Result<()> {
+        if let Some(u0) = rotor_speeds0 {
+            // Checked before anything changes (the speeds are set after the reset).
+            self.check_rotor_speeds(u0)?;
+        }
+        self.reset_states(mask, q0)?;
+        if self.motor {
+            for (p, _) in self
+                .pending
+                .iter_mut()
+                .zip(mask)
+                .filter(|(p, m)| !**p && **m)
+            {
+                *p = true;
+                self.n_pending += 1;
+            }
+        }
+        if let Some(u0) = rotor_speeds0 {
+            self.set_rotor_speeds(mask, u0)?;
+        }
+        Ok(())
+    }
+
+    /// The checks of [`Stepper::set_rotor_speeds`] on `u0`, changing nothing.
+    fn check_rotor_speeds(&self, u0: &[f64]) -> Result<()> {
+        let (batch, n) = (self.batch(), self.n_rotors());
+        if !self.motor {
+            return Err(Error::invalid(
+                "rotor_speeds0",
+                "None: the vehicle has ideal motors (motor.time_constant 0), whose speeds are the commands",
+                "an array of motor speeds",
+            ));
+        }
+        if Some(u0.len()) != batch.checked_mul(n) {
+            return Err(Error::shape(
+                "rotor_speeds0",
+                format!("({batch}, {n}) (batch, n_rotors)"),
+                format!("{} values", u0.len()),
+            ));
+        }
+        check_speeds(u0, n, "rotor_speeds0")
+    }
+
+    fn reset_states(&mut self, mask: &[bool], q0: &[State]) -> Result<()> {
         let batch = self.batch();
         if mask.len() != batch {
             return Err(Error::shape(
@@ -354,33 +647,58 @@ impl Stepper {
                 return Ok(());
             }
         };
+        let euler = |b: usize| {
+            let q = &q0[b];
+            let x = match cfg.model {
+                ModelKind::NewtonEuler => NewtonEuler::new(body_of(b), opts).native_from_q(q),
+                _ => *q,
+            };
+            let mut slot = empty(x);
+            slot.q = *q;
+            match check.check_state(q, b, 0, (0.0, 0.0)) {
+                Ok(m) => slot.measure = m,
+                Err(e) => {
+                    slot.status = Status::of(&e);
+                    slot.q = State::repeat(f64::NAN);
+                }
+            }
+            slot
+        };
+        let quat = |b: usize| {
+            let mut slot = empty(NewtonEulerQuat::new(body_of(b), opts).native_from_q(&q0[b]));
+            slot.q = q0[b];
+            slot
+        };
+        // With the effects the motor speeds (rows past the native state) stay: they are set
+        // by `set_rotor_speeds` or the next call.
+        let masked = |b: &usize| mask[*b];
         match slots {
-            Slots::Euler(slots) => {
-                for (b, slot) in slots.iter_mut().enumerate().filter(|(b, _)| mask[*b]) {
-                    let q = &q0[b];
-                    let x = match cfg.model {
-                        ModelKind::NewtonEuler => {
-                            NewtonEuler::new(body_of(b), opts).native_from_q(q)
-                        }
-                        _ => *q,
-                    };
-                    *slot = empty(x);
-                    slot.q = *q;
-                    match check.check_state(q, b, 0, (0.0, 0.0)) {
-                        Ok(m) => slot.measure = m,
-                        Err(e) => {
-                            slot.status = Status::of(&e);
-                            slot.q = State::repeat(f64::NAN);
-                        }
-                    }
-                }
-            }
-            Slots::Quat(slots) => {
-                for (b, slot) in slots.iter_mut().enumerate().filter(|(b, _)| mask[*b]) {
-                    *slot = empty(NewtonEulerQuat::new(body_of(b), opts).native_from_q(&q0[b]));
-                    slot.q = q0[b];
-                }
-            }
+            Slots::Euler(s) => (0..batch).filter(masked).for_each(|b| s[b] = euler(b)),
+            Slots::Quat(s) => (0..batch).filter(masked).for_each(|b| s[b] = quat(b)),
+            Slots::EulerFx(s) => (0..batch).filter(masked).for_each(|b| {
+                let e = euler(b);
+                let mut z = s[b].x;
+                z.fixed_rows_mut::<12>(0).copy_from(&e.x);
+                s[b] = Slot {
+                    x: z,
+                    q: e.q,
+                    measure: e.measure,
+                    step: e.step,
+                    status: e.status,
+                };
+            }),
+            Slots::QuatFx(s) => (0..batch).filter(masked).for_each(|b| {
+                let e = quat(b);
+                let mut z = s[b].x;
+                z.fixed_rows_mut::<13>(0).copy_from(&e.x);
+                s[b] = Slot {
+                    x: z,
+                    q: e.q,
+                    measure: e.measure,
+                    step: e.step,
+                    status: e.status,
+                };
+            }),
         }
         Ok(())
     }
@@ -421,7 +739,16 @@ impl Stepper {
                 other => other,
             };
             v.validate().map_err(named)?;
-            check_no_effects(&format!("vehicles[{b}]"), v)?;
+            if v.motor.is_ideal() == self.motor {
+                return Err(Error::invalid(
+                    format!("vehicles[{b}].motor.time_constant"),
+                    format!(
+                        "{} (as the stepper's vehicles: its motors are first-order or ideal for good)",
+                        if self.motor { "> 0" } else { "0" }
+                    ),
+                    v.motor.time_constant,
+                ));
+            }
             if v.n_rotors() != n {
                 return Err(Error::invalid(
                     format!("vehicles[{b}].rotors"),
@@ -438,9 +765,17 @@ impl Stepper {
         for (b, entry) in new {
             fleet[b] = entry;
         }
-        #[cfg(target_arch = "x86_64")]
-        if let Engine::Lanes(lanes, _) = &mut self.engine {
-            lanes.set_vehicles(mask, &|b| (&fleet[b].0, &fleet[b].2));
+        let fx = self.fx();
+        let fleet = self.fleet.as_ref().expect("set above");
+        match &mut self.engine {
+            Engine::Reference(slots) => {
+                let s = std::mem::replace(slots, Slots::Euler(Vec::new()));
+                *slots = s.with_effects(fx);
+            }
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => {
+                lanes.set_vehicles(mask, &|b| (&fleet[b].0, &fleet[b].2), fx);
+            }
         }
         Ok(())
     }
@@ -458,6 +793,17 @@ impl Stepper {
             ));
         }
         check_speeds(u, n, "u")?;
+        if self.n_pending > 0 && steps > 0 {
+            // The motor speeds at t = 0 of the trajectories reset without them: this call's
+            // commands, clamped (a rollout's default).
+            let mut rows = vec![0.0; batch * n];
+            for b in (0..batch).filter(|&b| self.pending[b]) {
+                let r = b * n..(b + 1) * n;
+                first_speeds(self.vehicle_of(b), &u[r.clone()], &mut rows[r]);
+            }
+            let mask = self.pending.clone();
+            self.set_rotor_speeds(&mask, &rows)?;
+        }
         let cfg = self.config;
         let opts = cfg.options;
         let (body, mixer, fleet) = (self.body, &self.mixer, self.fleet.as_deref());
@@ -470,11 +816,14 @@ impl Stepper {
                 return Ok(());
             }
         };
+        let winds = &self.winds;
         let env = Env {
             cfg: &cfg,
             body,
             mixer,
+            motor: &self.vehicle.motor,
             fleet,
+            winds,
             u,
             n,
             steps,
@@ -496,6 +845,17 @@ impl Stepper {
                 }
             }
             Slots::Quat(slots) => env.advance_quat(slots, tab),
+            Slots::EulerFx(slots) => match cfg.model {
+                ModelKind::NewtonEuler => env.advance_fx(slots, tab, |b| NewtonEuler::new(b, opts)),
+                ModelKind::EulerLagrange => {
+                    env.advance_fx(slots, tab, |b| EulerLagrange::new(b, opts))
+                }
+                ModelKind::RevisedEulerLagrange => {
+                    env.advance_fx(slots, tab, |b| RevisedEulerLagrange::new(b, opts))
+                }
+                ModelKind::NewtonEulerQuat => {}
+            },
+            Slots::QuatFx(slots) => env.advance_quat_fx(slots, tab),
         }
         Ok(())
     }
@@ -511,14 +871,16 @@ impl Stepper {
                 format!("{} values", out.len()),
             ));
         }
-        let rows = out.chunks_exact_mut(12);
+        fn rows<X>(s: &[Slot<X>], out: &mut [f64]) {
+            out.chunks_exact_mut(12)
+                .zip(s)
+                .for_each(|(o, s)| o.copy_from_slice(s.q.as_slice()));
+        }
         match &self.engine {
-            Engine::Reference(Slots::Euler(s)) => rows
-                .zip(s)
-                .for_each(|(o, s)| o.copy_from_slice(s.q.as_slice())),
-            Engine::Reference(Slots::Quat(s)) => rows
-                .zip(s)
-                .for_each(|(o, s)| o.copy_from_slice(s.q.as_slice())),
+            Engine::Reference(Slots::Euler(s)) => rows(s, out),
+            Engine::Reference(Slots::Quat(s)) => rows(s, out),
+            Engine::Reference(Slots::EulerFx(s)) => rows(s, out),
+            Engine::Reference(Slots::QuatFx(s)) => rows(s, out),
             #[cfg(target_arch = "x86_64")]
             Engine::Lanes(lanes, _) => lanes.read_q(out),
         }
@@ -573,7 +935,11 @@ struct Env<'a> {
     cfg: &'a SimConfig,
     body: RigidBody,
     mixer: &'a Mixer,
+    /// The shared vehicle's motor.
+    motor: &'a crate::effects::Motor,
     fleet: Option<&'a [(RigidBody, Mixer, Vehicle)]>,
+    /// Constant wind per trajectory (empty: calm).
+    winds: &'a [[f64; 3]],
     u: &'a [f64],
     n: usize,
     steps: usize,
@@ -587,6 +953,13 @@ impl Env<'_> {
             None => (self.body, self.mixer),
         };
         (body, mixer, Hold(&self.u[b * self.n..(b + 1) * self.n]))
+    }
+
+    /// Trajectory `b`'s motor and wind (with the effects).
+    fn motion(&self, b: usize) -> (&crate::effects::Motor, Wind<'static>) {
+        let motor = self.fleet.map_or(self.motor, |f| &f[b].2.motor);
+        let wind = self.winds.get(b).map_or(Wind::Calm, |w| Wind::Constant(*w));
+        (motor, wind)
     }
 
     fn each<X: Send>(&self, slots: &mut [Slot<X>], one: impl Fn(usize, &mut Slot<X>) + Sync) {
@@ -670,5 +1043,102 @@ impl Env<'_> {
                 slot.q = State::repeat(f64::NAN);
             }
         });
+    }
+
+    /// The Euler-angle models with the effects: the step loop of a reference rollout with
+    /// them (`effects_step`, state `[x, u]`), its checks (the native state's, then every
+    /// component finite).
+    fn advance_fx<M: Model>(
+        &self,
+        slots: &mut [Slot<Augmented>],
+        tab: &Tableau,
+        model_of: impl Fn(RigidBody) -> M + Sync,
+    ) {
+        let (dt, tol) = (self.cfg.dt, self.cfg.singularity_tolerance);
+        let check = SampleCheck::<f64>::new(self.cfg.options.sequence, dt, tol);
+        self.each(slots, |b, slot| {
+            if slot.status != Status::Ok {
+                return;
+            }
+            let (body, mixer, input) = self.parts(b);
+            let model = model_of(body);
+            let (motor, wind) = self.motion(b);
+            let u0 = [0.0; crate::vehicle::MAX_MOTOR_ROTORS];
+            let motion = Motion {
+                motor,
+                wind: &wind,
+                u0: &u0[..self.n],
+            };
+            let mut run = || -> Result<()> {
+                for _ in 0..self.steps {
+                    let k = slot.step;
+                    slot.x = effects_step(&model, mixer, tab, &input, &motion, k, dt, &slot.x);
+                    slot.step = k + 1;
+                    let x: State = slot.x.fixed_rows::<12>(0).into_owned();
+                    slot.measure = check.check_state(&x, b, k + 1, slot.measure)?;
+                    check_finite(slot.x.as_slice(), b, k + 1, dt)?;
+                }
+                Ok(())
+            };
+            match run() {
+                Ok(()) => slot.q = model.q_from_native(&slot.x.fixed_rows::<12>(0).into_owned()),
+                Err(e) => {
+                    slot.status = Status::of(&e);
+                    slot.q = State::repeat(f64::NAN);
+                }
+            }
+        });
+    }
+
+    /// `ne-quat` with the effects: the step loop of a reference rollout with them
+    /// (`quat_effects_step`), its angles continued from the previous step's.
+    fn advance_quat_fx(&self, slots: &mut [Slot<QuatAugmented>], tab: &Tableau) {
+        let dt = self.cfg.dt;
+        let opts = self.cfg.options;
+        self.each(slots, |b, slot| {
+            if slot.status != Status::Ok {
+                return;
+            }
+            let (body, mixer, input) = self.parts(b);
+            let model = NewtonEulerQuat::new(body, opts);
+            let (motor, wind) = self.motion(b);
+            let u0 = [0.0; crate::vehicle::MAX_MOTOR_ROTORS];
+            let motion = Motion {
+                motor,
+                wind: &wind,
+                u0: &u0[..self.n],
+            };
+            let mut run = || -> Result<()> {
+                for _ in 0..self.steps {
+                    let k = slot.step;
+                    slot.x = quat_effects_step(&model, mixer, tab, &input, &motion, k, dt, &slot.x);
+                    slot.step = k + 1;
+                    check_finite(slot.x.as_slice(), b, k + 1, dt)?;
+                    let x: QuatState = slot.x.fixed_rows::<13>(0).into_owned();
+                    let eta = slot.q.fixed_rows::<3>(3).into_owned();
+                    slot.q = model.q_from_native(&x, &eta);
+                }
+                Ok(())
+            };
+            if let Err(e) = run() {
+                slot.status = Status::of(&e);
+                slot.q = State::repeat(f64::NAN);
+            }
+        });
+    }
+}
+
+/// Rows `from .. from + n` of each masked slot's state := that trajectory's row of `rows`.
+fn set_rows<X: std::ops::IndexMut<usize, Output = f64>>(
+    slots: &mut [Slot<X>],
+    from: usize,
+    mask: &[bool],
+    rows: &[f64],
+    n: usize,
+) {
+    for (b, s) in slots.iter_mut().enumerate().filter(|(b, _)| mask[*b]) {
+        for r in 0..n {
+            s.x[from + r] = rows[b * n + r];
+        }
     }
 }

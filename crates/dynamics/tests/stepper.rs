@@ -7,8 +7,8 @@
 
 use fastrotor_dynamics::stepper::Status;
 use fastrotor_dynamics::{
-    EulerSequence, HeldBatch, Kernel, ModelKind, ModelOptions, Scheme, SimConfig, Simulator, State,
-    Vehicle,
+    BatchExtras, Drag, EulerSequence, HeldBatch, Kernel, ModelKind, ModelOptions, Motor, Scheme,
+    SimConfig, Simulator, State, Vehicle, Wind,
 };
 
 fn q0s(batch: usize) -> Vec<State> {
@@ -334,4 +334,295 @@ fn set_vehicles_on(kernel: Kernel) {
         .unwrap_err()
         .to_string();
     assert!(e.contains("vehicles[0].mass"), "{e}");
+}
+
+/// A vehicle with first-order motors (if `motor`) and every kind of drag (if `drag`), `b`
+/// making each a little different.
+fn effect_vehicle(b: usize, motor: bool, drag: bool) -> Vehicle {
+    let s = b as f64;
+    let mut v = Vehicle {
+        mass: 1.1 + 0.002 * s,
+        ..Vehicle::paper()
+    };
+    if motor {
+        v.motor = Motor {
+            time_constant: 0.03 + 0.001 * s,
+            speed_min: 0.0,
+            speed_max: 478.0,
+        };
+    }
+    if drag {
+        v.drag = Drag {
+            linear: [0.25, 0.25, 0.3],
+            parasitic: [0.01, 0.012, 0.02 + 0.001 * s],
+            rotor: [1e-4, 2e-5],
+        };
+    }
+    v
+}
+
+/// The stepper with motors, drag and a constant wind per trajectory equals the rollout with
+/// the same held rows, `rotor_speeds0` (given, or the default first command) and winds bit
+/// for bit, in `q` and in the motor speeds, after every call.
+#[allow(clippy::too_many_arguments)]
+fn check_effects(
+    kernel: Kernel,
+    model: ModelKind,
+    scheme: Scheme,
+    batch: usize,
+    motor: bool,
+    drag: bool,
+    wind: bool,
+    given_u0: bool,
+    fleet: bool,
+) {
+    // ne-quat's stepper runs on the reference path: it equals the reference rollout.
+    let kernel = if model.has_euler_singularity() {
+        kernel
+    } else {
+        Kernel::Reference
+    };
+    let config = SimConfig {
+        model,
+        scheme,
+        dt: 0.01,
+        ..SimConfig::default()
+    };
+    let shared = effect_vehicle(0, motor, drag);
+    let sim = Simulator::new(shared.clone(), config)
+        .unwrap()
+        .with_kernel(kernel)
+        .unwrap();
+    let vehicles: Vec<Vehicle> = (0..batch).map(|b| effect_vehicle(b, motor, drag)).collect();
+    let vehicles = fleet.then_some(&vehicles[..]);
+    let calls = [2usize, 1, 4, 3];
+    let total: usize = calls.iter().sum();
+    let mut u = vec![0.0; batch * total * 4];
+    for b in 0..batch {
+        let mut k = 0;
+        for (c, &n) in calls.iter().enumerate() {
+            for _ in 0..n {
+                u[(b * total + k) * 4..(b * total + k + 1) * 4].copy_from_slice(&speeds(c, b));
+                k += 1;
+            }
+        }
+    }
+    let q0 = q0s(batch);
+    let held = HeldBatch::new(&u, batch, total, 4).unwrap();
+    let winds: Vec<[f64; 3]> = if wind {
+        (0..batch)
+            .map(|b| [1.5, -0.5 + 0.1 * b as f64, 0.2])
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let wind_of: Vec<Wind<'_>> = winds.iter().map(|w| Wind::Constant(*w)).collect();
+    let u0: Vec<f64> = (0..batch * 4).map(|i| 460.0 + (i % 7) as f64).collect();
+    let rotor_speeds0 = (motor && given_u0).then_some(&u0[..]);
+    let extras = BatchExtras {
+        rotor_speeds0,
+        winds: &wind_of,
+    };
+    let mut expected = vec![0.0; batch * (total + 1) * 12];
+    let mut expected_u = vec![0.0; if motor { batch * (total + 1) * 4 } else { 0 }];
+    let outcomes = sim
+        .rollout_batch_with_into(
+            vehicles,
+            &q0,
+            &held,
+            total,
+            &extras,
+            None,
+            &mut expected,
+            motor.then_some(&mut expected_u[..]),
+        )
+        .unwrap();
+    assert!(outcomes.iter().all(|o| o.is_ok()), "{outcomes:?}");
+    let mut stepper = sim
+        .stepper_with(&q0, vehicles, rotor_speeds0, &winds)
+        .unwrap();
+    assert_eq!(stepper.has_motor(), motor);
+    if kernel == Kernel::Reference || !model.has_euler_singularity() {
+        assert_eq!(stepper.kernel(), Kernel::Reference);
+    }
+    let (mut q, mut us) = (vec![0.0; batch * 12], vec![0.0; batch * 4]);
+    let mut k = 0;
+    let what = format!(
+        "{kernel:?} {model} {scheme} B={batch} motor={motor} drag={drag} wind={wind} u0={given_u0} fleet={fleet}"
+    );
+    for (c, &n) in calls.iter().enumerate() {
+        let row: Vec<f64> = (0..batch).flat_map(|b| speeds(c, b)).collect();
+        stepper.step(&row, n).unwrap();
+        k += n;
+        stepper.read_q(&mut q).unwrap();
+        if motor {
+            stepper.read_rotor_speeds(&mut us).unwrap();
+        }
+        for b in 0..batch {
+            let want = &expected[(b * (total + 1) + k) * 12..(b * (total + 1) + k + 1) * 12];
+            let got = &q[b * 12..b * 12 + 12];
+            assert!(
+                want.iter()
+                    .zip(got)
+                    .all(|(w, g)| w.to_bits() == g.to_bits()),
+                "{what} b={b} step {k}: {got:?} vs {want:?}"
+            );
+            if motor {
+                let want = &expected_u[(b * (total + 1) + k) * 4..(b * (total + 1) + k + 1) * 4];
+                let got = &us[b * 4..b * 4 + 4];
+                assert!(
+                    want.iter()
+                        .zip(got)
+                        .all(|(w, g)| w.to_bits() == g.to_bits()),
+                    "{what} motor speeds b={b} step {k}: {got:?} vs {want:?}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn stepper_with_motors_drag_and_wind_is_bit_identical_to_the_rollout() {
+    for kernel in [Kernel::Reference].into_iter().chain(fast_kernels()) {
+        for model in ModelKind::EVERY {
+            for scheme in [Scheme::Ode1, Scheme::Ode4, Scheme::Ode5] {
+                for batch in [1, 7, 64] {
+                    check_effects(kernel, model, scheme, batch, true, true, true, true, false);
+                }
+            }
+            check_effects(
+                kernel,
+                model,
+                Scheme::Ode3,
+                7,
+                true,
+                true,
+                false,
+                false,
+                true,
+            );
+            check_effects(
+                kernel,
+                model,
+                Scheme::Ode4,
+                5,
+                false,
+                true,
+                true,
+                false,
+                true,
+            );
+            check_effects(
+                kernel,
+                model,
+                Scheme::Ode4,
+                3,
+                true,
+                false,
+                false,
+                false,
+                false,
+            );
+            check_effects(
+                kernel,
+                model,
+                Scheme::Ode4,
+                300,
+                true,
+                true,
+                true,
+                false,
+                true,
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_motor_input_is_refused_naming_the_argument() {
+    let motor = effect_vehicle(0, true, false);
+    let sim = Simulator::new(motor.clone(), SimConfig::default()).unwrap();
+    let ideal = Simulator::new(Vehicle::paper(), SimConfig::default()).unwrap();
+    let q0 = [State::zeros(); 2];
+    let e = ideal
+        .stepper_with(&q0, None, Some(&[400.0; 8]), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rotor_speeds0") && e.contains("ideal"), "{e}");
+    let e = sim
+        .stepper_with(&q0, None, Some(&[400.0; 7]), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rotor_speeds0") && e.contains("(2, 4)"), "{e}");
+    let mut u0 = [400.0; 8];
+    u0[6] = -1.0;
+    let e = sim
+        .stepper_with(&q0, None, Some(&u0), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rotor_speeds0[1, 2]"), "{e}");
+    let e = sim
+        .stepper_with(&q0, None, None, &[[0.0, f64::NAN, 0.0]])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("wind[0, 1]"), "{e}");
+    let e = sim
+        .stepper_with(&q0, None, None, &[[0.0; 3]; 3])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("wind"), "{e}");
+    let mixed = [motor.clone(), Vehicle::paper()];
+    let e = sim.stepper(&q0, Some(&mixed)).unwrap_err().to_string();
+    assert!(e.contains("vehicles[1].motor.time_constant"), "{e}");
+    let mut s = sim.stepper(&q0, None).unwrap();
+    let mut out = [0.0; 8];
+    s.read_rotor_speeds(&mut out).unwrap();
+    assert!(
+        out.iter().all(|u| u.is_nan()),
+        "unknown before the first call"
+    );
+    s.step(&[500.0; 8], 1).unwrap();
+    s.read_rotor_speeds(&mut out).unwrap();
+    assert!(out.iter().all(|&u| u > 477.0 && u <= 478.0), "{out:?}");
+    let e = s
+        .set_vehicles(&[true, false], &[Vehicle::paper(), Vehicle::paper()])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("vehicles[0].motor.time_constant"), "{e}");
+    let e = s
+        .reset_with(&[true, true], &q0, Some(&[1.0; 3]))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rotor_speeds0"), "{e}");
+    let i = ideal.stepper(&q0, None).unwrap();
+    let e = i.read_rotor_speeds(&mut out).unwrap_err().to_string();
+    assert!(e.contains("rotor_speeds"), "{e}");
+}
+
+#[test]
+fn reset_with_rotor_speeds_restarts_the_motors_too() {
+    for kernel in [Kernel::Reference].into_iter().chain(fast_kernels()) {
+        let sim = Simulator::new(effect_vehicle(0, true, true), SimConfig::default())
+            .unwrap()
+            .with_kernel(kernel)
+            .unwrap();
+        let q0 = q0s(3);
+        let u0 = [450.0; 12];
+        let row: Vec<f64> = (0..3).flat_map(|b| speeds(0, b)).collect();
+        let mut a = sim.stepper_with(&q0, None, Some(&u0), &[]).unwrap();
+        a.step(&row, 7).unwrap();
+        a.reset_with(&[false, true, false], &q0, Some(&u0)).unwrap();
+        a.step(&row, 7).unwrap();
+        let mut b = sim.stepper_with(&q0, None, Some(&u0), &[]).unwrap();
+        b.step(&row, 7).unwrap();
+        let (mut qa, mut qb) = (vec![0.0; 36], vec![0.0; 36]);
+        a.read_q(&mut qa).unwrap();
+        b.read_q(&mut qb).unwrap();
+        assert_eq!(qa[12..24], qb[12..24], "{kernel:?}");
+        assert_ne!(qa[..12], qb[..12], "{kernel:?}");
+        let (mut ua, mut ub) = (vec![0.0; 12], vec![0.0; 12]);
+        a.read_rotor_speeds(&mut ua).unwrap();
+        b.read_rotor_speeds(&mut ub).unwrap();
+        assert_eq!(ua[4..8], ub[4..8], "{kernel:?}");
+    }
 }

@@ -426,15 +426,24 @@ impl PySimulator {
         self.run(py, &x0, &Shared(input), steps, threads, fleet, out)
     }
 
-    /// A stateful stepper from `q0` (B, 12), optionally one vehicle per trajectory.
-    #[pyo3(signature = (q0, vehicles=None))]
+    /// A stateful stepper from `q0` (B, 12), optionally one vehicle per trajectory, the motor
+    /// speeds at `t = 0` (B, n_rotors) and a constant wind per trajectory (B, 3).
+    #[pyo3(signature = (q0, vehicles=None, rotor_speeds0=None, wind=None))]
     fn stepper<'py>(
         &self,
         q0: PyReadonlyArray2<'py, f64>,
         vehicles: Option<FleetArgs<'py>>,
+        rotor_speeds0: Option<PyReadonlyArray2<'py, f64>>,
+        wind: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<crate::stepper::PyStepper> {
         let fleet = vehicles.map(|v| v.build()).transpose()?;
-        Ok(crate::stepper::make(&self.inner, &q0, fleet)?)
+        Ok(crate::stepper::make(
+            &self.inner,
+            &q0,
+            fleet,
+            rotor_speeds0.as_ref(),
+            wind.as_ref(),
+        )?)
     }
 
     /// Time derivative of canonical q: `q` (M, 12), `u` (M, n_rotors), `u_dot` (M, n_rotors).

@@ -20,6 +20,9 @@ use crate::convert::{contiguous, states};
 use crate::errors::{CoreError, CoreResult};
 use crate::vehicle::FleetArgs;
 
+/// Calls of at most this many trajectory-steps (`batch * steps`) keep the GIL.
+const INLINE_WORK: usize = 16;
+
 /// Status codes (B,) and stop steps (B,).
 type StatusArrays<'py> = (Bound<'py, PyArray1<u8>>, Bound<'py, PyArray1<i64>>);
 
@@ -31,6 +34,7 @@ pub struct PyStepper {
     n_rotors: usize,
     dt: f64,
     kernel: &'static str,
+    motor: bool,
 }
 
 impl PyStepper {
@@ -40,6 +44,7 @@ impl PyStepper {
             n_rotors: stepper.n_rotors(),
             dt: stepper.config().dt,
             kernel: stepper.kernel().name(),
+            motor: stepper.has_motor(),
             inner: Mutex::new(stepper),
         }
     }
@@ -123,33 +128,93 @@ impl PyStepper {
             .into());
         }
         let speeds = contiguous(&u, "u")?;
+        // A short call keeps the GIL: releasing and retaking it costs more than such a call
+        // (benches/stepper.py). Safe with the mutex: a thread holding it has released the GIL
+        // and never waits for it before letting the mutex go.
+        let short = self.batch.saturating_mul(steps) <= INLINE_WORK;
         match out {
-            None => py.detach(|| -> PyResult<()> {
-                Ok(self.lock()?.step(speeds, steps).map_err(CoreError)?)
-            }),
+            None => {
+                let run =
+                    || -> PyResult<()> { Ok(self.lock()?.step(speeds, steps).map_err(CoreError)?) };
+                if short {
+                    run()
+                } else {
+                    py.detach(run)
+                }
+            }
             Some(arr) => {
                 self.check_out(&arr, [self.batch, 12])?;
                 let mut rw = arr.try_readwrite().map_err(|_| not_writable())?;
                 let slice = rw.as_slice_mut().map_err(|_| not_writable())?;
-                py.detach(|| -> PyResult<()> {
+                let mut run = move || -> PyResult<()> {
                     let mut s = self.lock()?;
                     s.step(speeds, steps).map_err(CoreError)?;
                     Ok(s.read_q(slice).map_err(CoreError)?)
-                })
+                };
+                if short {
+                    run()
+                } else {
+                    py.detach(run)
+                }
             }
         }
     }
 
-    /// Restarts the trajectories where `mask` (B,) is true from `q0` (B, 12) at time 0.
+    /// Whether the vehicles have first-order motors (whose speeds `read_rotor_speeds` reads).
+    #[getter]
+    fn has_motor(&self) -> bool {
+        self.motor
+    }
+
+    /// Restarts the trajectories where `mask` (B,) is true from `q0` (B, 12) at time 0, with
+    /// first-order motors from `rotor_speeds0` (B, n_rotors) (None: the next call's commands).
+    #[pyo3(signature = (mask, q0, rotor_speeds0=None))]
     fn reset<'py>(
         &self,
         py: Python<'py>,
         mask: PyReadonlyArray1<'py, bool>,
         q0: PyReadonlyArray2<'py, f64>,
+        rotor_speeds0: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<()> {
         let mask = contiguous(&mask, "mask")?;
         let x0 = states(&q0, "q0")?;
-        py.detach(|| -> PyResult<()> { Ok(self.lock()?.reset(mask, &x0).map_err(CoreError)?) })
+        let u0 = rotor_speeds0
+            .as_ref()
+            .map(|a| contiguous(a, "rotor_speeds0"))
+            .transpose()?;
+        py.detach(|| -> PyResult<()> {
+            Ok(self.lock()?.reset_with(mask, &x0, u0).map_err(CoreError)?)
+        })
+    }
+
+    /// The motor speeds (B, n_rotors), rad/s, into `out` if given, else a new array (NaN rows
+    /// for stopped trajectories and those the next call's commands will start). Only with
+    /// first-order motors.
+    #[pyo3(signature = (out=None))]
+    fn read_rotor_speeds<'py>(
+        &self,
+        py: Python<'py>,
+        out: Option<Bound<'py, PyArray2<f64>>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (batch, n) = (self.batch, self.n_rotors);
+        match out {
+            None => {
+                let mut data = vec![0.0; batch * n];
+                self.lock()?
+                    .read_rotor_speeds(&mut data)
+                    .map_err(CoreError)?;
+                Ok(data.into_pyarray(py).reshape([batch, n])?)
+            }
+            Some(arr) => {
+                self.check_out(&arr, [batch, n])?;
+                {
+                    let mut rw = arr.try_readwrite().map_err(|_| not_writable())?;
+                    let slice = rw.as_slice_mut().map_err(|_| not_writable())?;
+                    self.lock()?.read_rotor_speeds(slice).map_err(CoreError)?;
+                }
+                Ok(arr)
+            }
+        }
     }
 
     /// Replaces the vehicles of the trajectories where `mask` (B,) is true by those of
@@ -229,12 +294,41 @@ impl PyStepper {
     }
 }
 
-/// A stepper of `sim` from `q0` (B, 12), optionally one vehicle per trajectory.
+/// A stepper of `sim` from `q0` (B, 12), optionally one vehicle per trajectory, the motor
+/// speeds at `t = 0` `rotor_speeds0` (B, n_rotors) and a constant wind per trajectory `wind`
+/// (B, 3).
 pub fn make(
     sim: &fastrotor_dynamics::Simulator,
     q0: &PyReadonlyArray2<'_, f64>,
     fleet: Option<Vec<fastrotor_dynamics::Vehicle>>,
+    rotor_speeds0: Option<&PyReadonlyArray2<'_, f64>>,
+    wind: Option<&PyReadonlyArray2<'_, f64>>,
 ) -> CoreResult<PyStepper> {
     let x0: Vec<State> = states(q0, "q0")?;
-    Ok(PyStepper::new(sim.stepper(&x0, fleet.as_deref())?))
+    let u0 = rotor_speeds0
+        .map(|a| contiguous(a, "rotor_speeds0"))
+        .transpose()?;
+    let winds: Vec<[f64; 3]> = match wind {
+        None => Vec::new(),
+        Some(w) => {
+            if w.shape()[1] != 3 {
+                return Err(Error::shape(
+                    "wind",
+                    format!("(3,) or ({}, 3)", x0.len()),
+                    format!("{:?}", w.shape()),
+                )
+                .into());
+            }
+            contiguous(w, "wind")?
+                .chunks_exact(3)
+                .map(|r| [r[0], r[1], r[2]])
+                .collect()
+        }
+    };
+    Ok(PyStepper::new(sim.stepper_with(
+        &x0,
+        fleet.as_deref(),
+        u0,
+        &winds,
+    )?))
 }

@@ -3,7 +3,10 @@
 **Observation** (float32, ``18 + A`` values, ``A`` the action size): position error
 ``p - p_ref`` (3, m, world frame), velocity error ``p_dot - p_dot_ref`` (3, m/s), the rotation
 matrix ``R`` body to world, row-major (9; never Euler angles), the body rates ``omega`` (3,
-rad/s), and the previous action (A; zeros after a reset); each clipped to ``[-100, 100]``.
+rad/s), the previous action (A; zeros after a reset) and, for a vehicle with first-order
+motors (a :class:`fastrotor.Motor` time constant), the motor speeds relative to hover
+``u_i / u_hover - 1`` (n_rotors; their state: the motors lag the commands); each clipped to
+``[-100, 100]``.
 
 **Action** (float32 in ``[-1, 1]^A``), by ``action_mode``:
 
@@ -30,10 +33,13 @@ phi), 2 + 0.1 t)`` m with a random phase ``phi`` per episode, starting near ``p_
 **Dynamics**: ``model="ne-quat"`` by default (no Euler singularity), any of
 ``fastrotor.ALL_MODELS`` selectable (a policy trained on ``"el"`` and flown on ``"ne"`` is the
 paper's point in RL form); ``scheme`` and ``dt`` as :class:`fastrotor.Simulator`;
-``control_every`` steps per action. **Domain randomization**: ``randomize`` maps
-``"mass"``, ``"inertia"``, ``"k_thrust"``, ``"k_drag"``, ``"rotor_inertia"`` to a relative
-half-width ``w``: each episode draws the field times ``1 + U(-w, w)`` per environment (a
-:class:`fastrotor.VehicleBatch` handed to the stepper). Seeding: ``reset(seed=s)`` makes the
+``control_every`` steps per action. The ``vehicle`` may have first-order motors and drag
+(docs/design.md section 7): the stepper integrates the motor speeds with the state; each
+episode starts them at the hover speed. **Domain randomization**: ``randomize`` maps
+``"mass"``, ``"inertia"``, ``"k_thrust"``, ``"k_drag"``, ``"rotor_inertia"`` and (with
+first-order motors) ``"motor_time_constant"`` to a relative half-width ``w``: each episode
+draws the field times ``1 + U(-w, w)`` per environment (a :class:`fastrotor.VehicleBatch`
+handed to the stepper). Seeding: ``reset(seed=s)`` makes the
 episodes (initial states, randomized vehicles, helix phases) reproducible.
 """
 
@@ -53,7 +59,7 @@ from ..vehicle import Vehicle
 
 __all__ = ["HoverEnv", "HoverVectorEnv", "TrackEnv", "TrackVectorEnv"]
 
-_RANDOMIZABLE = ("mass", "inertia", "k_thrust", "k_drag", "rotor_inertia")
+_RANDOMIZABLE = ("mass", "inertia", "k_thrust", "k_drag", "rotor_inertia", "motor_time_constant")
 _ACTION_MODES = ("rotor_speeds", "ctbr")
 _SPEED_SPAN = 0.5
 _MAX_RATE = 4.0
@@ -99,6 +105,12 @@ class _Engine:
         self.base = vehicle if vehicle is not None else Vehicle.preset("paper")
         if not isinstance(self.base, Vehicle):
             raise TypeError(f"vehicle must be a fastrotor.Vehicle, got {type(self.base).__name__}")
+        self.motor = self.base.motor.time_constant > 0
+        if "motor_time_constant" in self.randomize and not self.motor:
+            raise ValueError(
+                "randomize['motor_time_constant'] needs a vehicle with first-order motors "
+                f"(vehicle.motor.time_constant > 0), got time constant {self.base.motor.time_constant!r}"
+            )
         self.num_envs = int(num_envs)
         self.task = task
         self.sim = Simulator(self.base, model=model, scheme=scheme, dt=dt)
@@ -109,7 +121,7 @@ class _Engine:
         self.box, self.cos_tilt = float(box), float(np.cos(max_tilt))
         self.n_rotors = self.base.n_rotors
         self.action_size = self.n_rotors if action_mode == "rotor_speeds" else 4
-        self.obs_size = 18 + self.action_size
+        self.obs_size = 18 + self.action_size + (self.n_rotors if self.motor else 0)
         b = self.num_envs
         self.fleet = VehicleBatch.around(self.base, b)
         self.a0 = self.base.allocation_matrix
@@ -118,7 +130,12 @@ class _Engine:
         self.steps = np.zeros(b, dtype=np.int64)
         self.phase = np.zeros(b)
         self._derive()
-        self.stepper = self.sim.stepper(self.q, vehicles=self.fleet if self.randomize else None)
+        self.rotor_speeds = np.repeat(self.hover[:, None], self.n_rotors, axis=1)
+        self.stepper = self.sim.stepper(
+            self.q,
+            rotor_speeds0=self.rotor_speeds if self.motor else None,
+            vehicles=self.fleet if self.randomize else None,
+        )
 
     def _derive(self) -> None:
         """Per-environment hover speed, weight, inertia and allocation pseudo-inverse."""
@@ -169,6 +186,7 @@ class _Engine:
                 "k_thrust": self.fleet.k_thrust.copy(),
                 "k_drag": self.fleet.k_drag.copy(),
                 "rotor_inertia": self.fleet.rotor_inertia.copy(),
+                "motor_time_constant": self.fleet.motor_time_constant.copy(),
             }
             base = self.base
             for field, width in self.randomize.items():
@@ -181,7 +199,12 @@ class _Engine:
             self.fleet = VehicleBatch.around(base, self.num_envs, **fields)
             self._derive()
             vehicles = self.fleet
-        self.stepper.reset(mask, q0, vehicles=vehicles)
+        u0 = None
+        if self.motor:
+            # Each episode starts with the motors at the (per-environment) hover speed.
+            self.rotor_speeds[mask] = self.hover[mask, None]
+            u0 = np.repeat(self.hover[:, None], self.n_rotors, axis=1)
+        self.stepper.reset(mask, q0, rotor_speeds0=u0, vehicles=vehicles)
         self.q[mask] = q0[mask]
         self.steps[mask] = 0
         self.last_action[mask] = 0.0
@@ -208,6 +231,8 @@ class _Engine:
             raise ValueError("actions must be finite")
         a = np.clip(a, -1.0, 1.0)
         self.stepper.step(np.ascontiguousarray(self.speeds(a)), self.control_every, self.q)
+        if self.motor:
+            self.stepper.read_rotor_speeds(self.rotor_speeds)
         self.steps += 1
         self.last_action[:] = a
 
@@ -219,7 +244,10 @@ class _Engine:
         e_p, e_v = q[:, 0:3] - p_ref, q[:, 6:9] - v_ref
         r = rotation_matrix(q[:, 3:6], self.sequence)
         omega = np.einsum("bij,bj->bi", w_matrix(q[:, 3:6], self.sequence), q[:, 9:12])
-        obs = np.concatenate([e_p, e_v, r.reshape(-1, 9), omega, self.last_action], axis=1)
+        parts = [e_p, e_v, r.reshape(-1, 9), omega, self.last_action]
+        if self.motor:
+            parts.append(np.nan_to_num(self.rotor_speeds / self.hover[:, None] - 1.0))
+        obs = np.concatenate(parts, axis=1)
         obs = np.clip(obs, -_OBS_BOUND, _OBS_BOUND).astype(np.float32)
         return obs, {"e_p": e_p, "e_v": e_v, "r": r, "omega": omega, "z": q[:, 2]}
 

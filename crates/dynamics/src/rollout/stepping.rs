@@ -9,6 +9,13 @@
 //! are bit-identical to a fast-kernel rollout of the same held rows (and so, the fast kernels
 //! being bit-identical across lanes, batch sizes and instruction sets, whatever the batch).
 //!
+//! With the effects of docs/design.md section 7 (first-order motors, drag, a constant wind per
+//! trajectory) a chunk's state is `[x, u]` as in a rollout's task: the motor speeds are states,
+//! integrated with `x` by the same tableau, through the same `effect_drive_of` and per-lane
+//! model derivative (`task.rs`, `lane_effects.rs`), so the motor speeds too are bit-identical
+//! to a rollout's (`return_rotor_speeds`). A rollout's wind may vary in time; the stepper's is
+//! constant per trajectory (the wind of a step is that of the call: enough for stepping).
+//!
 //! Layout: chunk `c` holds trajectories `c W .. c W + W`; the lanes past the end of the batch
 //! repeat its last trajectory and are never read. AVX-512 (8 lanes) for batches of more than
 //! 4 where the CPU has it, else AVX2 + FMA (4 lanes); a single trajectory fills the 4 lanes
@@ -22,18 +29,21 @@
 use rayon::prelude::*;
 
 use super::failure::SampleCheck;
-use super::kinematics::SequenceAxes;
+use super::inputs::RotorDrive;
+use super::kinematics::{SequenceAxes, Vec3};
+use super::lane_effects::EffectLanes;
 use super::lane_models::{
     EulerLagrangeLanes, LaneModel, LaneState, NewtonEulerLanes, RevisedEulerLagrangeLanes,
     VehicleLanes,
 };
+use super::task::{effect_drive_of, finite_rows, head};
 use super::Kernel;
 use crate::lanes::{F64x4, F64x8, Lane, Shuffle};
 use crate::models::{ModelKind, ModelOptions, State};
 use crate::scheme::Tableau;
 use crate::sequence::{EulerSequence, Trig};
 use crate::stepper::Status;
-use crate::vehicle::{mix, RigidBody, Vehicle};
+use crate::vehicle::{mix, RigidBody, Vehicle, MAX_MOTOR_ROTORS};
 
 /// Chunks per parallel work item (a call of steps is short: fewer, larger items).
 const CHUNKS_PER_ITEM: usize = 16;
@@ -48,6 +58,25 @@ pub(crate) struct Settings {
     pub dt: f64,
     pub tol: f64,
     pub tableau: &'static Tableau,
+}
+
+/// The state of a chunk with the effects and up to 4 motors (the common quadrotor), as a
+/// rollout's task holds it; [`MOTOR_STATE`] for more. (The tableau works component by
+/// component: the padding changes no bit of the others.)
+const SMALL_MOTOR_STATE: usize = 16;
+/// See [`SMALL_MOTOR_STATE`].
+const MOTOR_STATE: usize = 12 + MAX_MOTOR_ROTORS;
+
+/// The effects of docs/design.md section 7 a lane stepper carries.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Effects<'a> {
+    /// Motors, drag or wind anywhere in the batch: the kernels with the effects (as a
+    /// rollout's `Job::effects`), else the paper's models alone.
+    pub on: bool,
+    /// First-order motors (every trajectory's, or none): the motor speeds are states.
+    pub motor: bool,
+    /// The constant wind of each trajectory (world frame, m/s), or empty for calm.
+    pub winds: &'a [[f64; 3]],
 }
 
 /// `W` trajectories in lanes.
@@ -67,12 +96,19 @@ struct Chunk<L: Lane> {
     status: [Status; 8],
     /// Per-trajectory vehicles (`None`: the shared one).
     vehicle: Option<VehicleLanes<L>>,
+    /// Their motor and drag parameters (`None`: the shared vehicle's).
+    effects: Option<EffectLanes<L>>,
+    /// With first-order motors: the motor speeds, rad/s (the first `n_rotors`).
+    u: [L; MAX_MOTOR_ROTORS],
+    /// The constant wind, world frame, m/s (zero: calm).
+    wind: Vec3<L>,
 }
 
 #[derive(Clone, Debug)]
 struct Lanes<L: Lane> {
     chunks: Vec<Chunk<L>>,
     shared: Box<VehicleLanes<L>>,
+    shared_effects: Box<EffectLanes<L>>,
 }
 
 #[derive(Clone, Debug)]
@@ -88,6 +124,10 @@ pub(crate) struct LaneStepper {
     settings: Settings,
     batch: usize,
     n_rotors: usize,
+    /// The kernels with the effects ([`Effects::on`]).
+    fx: bool,
+    /// First-order motors: the chunks' `u` are states.
+    motor: bool,
     isa: Isa,
     /// Each trajectory's `q0`, its `q` until it steps (a rollout's first sample is `q0` itself).
     q0: Vec<State>,
@@ -129,13 +169,16 @@ macro_rules! with_model {
 
 impl LaneStepper {
     /// `q0.len()` trajectories on `kernel` (from [`lane_kernel`]), all started from `q0`
-    /// (finite), flying `vehicle(b)`; `fleet`: whether the vehicles differ per trajectory.
+    /// (finite), flying `vehicle(b)` with `effects`; `fleet`: whether the vehicles differ per
+    /// trajectory. With motors, set their speeds ([`LaneStepper::set_rotor_speeds`]) before
+    /// the first step.
     pub(crate) fn new<'a>(
         settings: Settings,
         kernel: Kernel,
         q0: &[State],
         vehicle: &dyn Fn(usize) -> (&'a RigidBody, &'a Vehicle),
         fleet: bool,
+        effects: &Effects<'_>,
     ) -> Self {
         let batch = q0.len();
         let n_rotors = vehicle(0).1.n_rotors();
@@ -143,7 +186,9 @@ impl LaneStepper {
             batch: usize,
             vehicle: &dyn Fn(usize) -> (&'a RigidBody, &'a Vehicle),
             fleet: bool,
+            winds: &[[f64; 3]],
         ) -> Lanes<L> {
+            let b_of = |c: usize, l: usize| (c * L::W + l).min(batch - 1);
             let chunk = |c: usize| Chunk {
                 x: [L::splat(0.0); 12],
                 trig: Trig {
@@ -155,22 +200,30 @@ impl LaneStepper {
                 alive: 0,
                 step: [0; 8],
                 status: [Status::Ok; 8],
-                vehicle: fleet
-                    .then(|| VehicleLanes::new(|l| vehicle((c * L::W + l).min(batch - 1)))),
+                vehicle: fleet.then(|| VehicleLanes::new(|l| vehicle(b_of(c, l)))),
+                effects: fleet.then(|| EffectLanes::new(|l| vehicle(b_of(c, l)).1)),
+                u: [L::splat(0.0); MAX_MOTOR_ROTORS],
+                wind: std::array::from_fn(|j| {
+                    L::from_fn(|l| winds.get(b_of(c, l)).map_or(0.0, |w| w[j]))
+                }),
             };
             Lanes {
                 chunks: (0..batch.div_ceil(L::W)).map(chunk).collect(),
                 shared: Box::new(VehicleLanes::new(|_| vehicle(0))),
+                shared_effects: Box::new(EffectLanes::new(|_| vehicle(0).1)),
             }
         }
+        let winds = effects.winds;
         let isa = match kernel {
-            Kernel::Avx512 => Isa::X8(lanes(batch, vehicle, fleet)),
-            _ => Isa::X4(lanes(batch, vehicle, fleet), batch == 1),
+            Kernel::Avx512 => Isa::X8(lanes(batch, vehicle, fleet, winds)),
+            _ => Isa::X4(lanes(batch, vehicle, fleet, winds), batch == 1),
         };
         let mut s = Self {
             settings,
             batch,
             n_rotors,
+            fx: effects.on,
+            motor: effects.motor,
             isa,
             q0: q0.to_vec(),
         };
@@ -196,12 +249,15 @@ impl LaneStepper {
         })
     }
 
-    /// Replaces the vehicles of the trajectories `b` with `mask[b]` by `vehicle(b)`.
+    /// Replaces the vehicles of the trajectories `b` with `mask[b]` by `vehicle(b)` (`fx`:
+    /// whether the batch now has motors, drag or wind; the motors, first-order or not, stay).
     pub(crate) fn set_vehicles<'a>(
         &mut self,
         mask: &[bool],
         vehicle: &dyn Fn(usize) -> (&'a RigidBody, &'a Vehicle),
+        fx: bool,
     ) {
+        self.fx = fx;
         fn set<'a, L: Lane>(
             lanes: &mut Lanes<L>,
             batch: usize,
@@ -212,14 +268,60 @@ impl LaneStepper {
             for (c, chunk) in lanes.chunks.iter_mut().enumerate() {
                 let range = c * w..((c + 1) * w).min(batch);
                 if range.clone().any(|b| mask[b]) {
-                    chunk.vehicle =
-                        Some(VehicleLanes::new(|l| vehicle((c * w + l).min(batch - 1))));
+                    let b_of = |l: usize| (c * w + l).min(batch - 1);
+                    chunk.vehicle = Some(VehicleLanes::new(|l| vehicle(b_of(l))));
+                    chunk.effects = Some(EffectLanes::new(|l| vehicle(b_of(l)).1));
                 }
             }
         }
         match &mut self.isa {
             Isa::X8(lanes) => set(lanes, self.batch, mask, vehicle),
             Isa::X4(lanes, _) => set(lanes, self.batch, mask, vehicle),
+        }
+    }
+
+    /// Sets the motor speeds of the trajectories `b` with `mask[b]` to `rows[b n .. b n + n]`
+    /// (rad/s, checked by the caller; the other rows are ignored).
+    pub(crate) fn set_rotor_speeds(&mut self, mask: &[bool], rows: &[f64]) {
+        fn set<L: Lane>(lanes: &mut Lanes<L>, batch: usize, n: usize, mask: &[bool], rows: &[f64]) {
+            let w = L::W;
+            for (c, chunk) in lanes.chunks.iter_mut().enumerate() {
+                let b_of = |l: usize| (c * w + l).min(batch - 1);
+                let bits = (0..w).fold(0u32, |a, l| a | (u32::from(mask[b_of(l)]) << l));
+                if bits == 0 {
+                    continue;
+                }
+                for r in 0..n {
+                    let new = L::from_fn(|l| rows[b_of(l) * n + r]);
+                    chunk.u[r] = blend(bits, new, chunk.u[r]);
+                }
+            }
+        }
+        let (batch, n) = (self.batch, self.n_rotors);
+        match &mut self.isa {
+            Isa::X8(lanes) => set(lanes, batch, n, mask, rows),
+            Isa::X4(lanes, _) => set(lanes, batch, n, mask, rows),
+        }
+    }
+
+    /// The motor speeds of every trajectory into `out` (`(batch, n_rotors)`; NaN rows for
+    /// stopped trajectories).
+    pub(crate) fn read_rotor_speeds(&self, out: &mut [f64]) {
+        fn read<L: Lane>(lanes: &Lanes<L>, batch: usize, n: usize, out: &mut [f64]) {
+            let w = L::W;
+            for (c, chunk) in lanes.chunks.iter().enumerate() {
+                for r in 0..n {
+                    let u = chunk.u[r].to_array();
+                    for l in 0..w.min(batch - c * w) {
+                        let alive = chunk.alive & (1 << l) != 0;
+                        out[(c * w + l) * n + r] = if alive { u[l] } else { f64::NAN };
+                    }
+                }
+            }
+        }
+        match &self.isa {
+            Isa::X8(lanes) => read(lanes, self.batch, self.n_rotors, out),
+            Isa::X4(lanes, _) => read(lanes, self.batch, self.n_rotors, out),
         }
     }
 
@@ -232,16 +334,43 @@ impl LaneStepper {
         let (s, batch, n) = (&self.settings, self.batch, self.n_rotors);
         let zyx = s.options.sequence == EulerSequence::Zyx;
         let parallel = batch >= PARALLEL_BATCH && !super::sequential();
+        let motor_rows = if self.motor { n } else { 0 };
+        let call = Call {
+            u,
+            n,
+            batch,
+            steps,
+            motor_rows,
+        };
+        // The state of a chunk (as `dispatch.rs` picks a rollout's): `x` alone without the
+        // effects, `[x, u]` with them.
+        let (fx, small) = (self.fx, motor_rows <= SMALL_MOTOR_STATE - 12);
         macro_rules! run {
-            ($lanes:expr, $f:ident) => {{
-                let shared = &$lanes.shared;
+            ($lanes:expr, $f:ident, $solo:literal) => {{
+                let (shared, shared_fx) = (&*$lanes.shared, &*$lanes.shared_effects);
                 let go = |first: usize, chunks: &mut [Chunk<_>]| {
+                    let v = (shared, shared_fx);
                     // SAFETY: `lane_kernel` chose the instruction set this CPU has.
                     with_model!(s.model, |M| unsafe {
-                        if zyx {
-                            $f::<M, true>(s, shared, chunks, first, u, n, batch, steps)
-                        } else {
-                            $f::<M, false>(s, shared, chunks, first, u, n, batch, steps)
+                        match (zyx, fx, small) {
+                            (true, false, _) => {
+                                $f::<M, true, $solo, 12, false>(s, v, chunks, first, &call)
+                            }
+                            (false, false, _) => {
+                                $f::<M, false, $solo, 12, false>(s, v, chunks, first, &call)
+                            }
+                            (true, true, true) => $f::<M, true, $solo, SMALL_MOTOR_STATE, true>(
+                                s, v, chunks, first, &call,
+                            ),
+                            (false, true, true) => $f::<M, false, $solo, SMALL_MOTOR_STATE, true>(
+                                s, v, chunks, first, &call,
+                            ),
+                            (true, true, false) => {
+                                $f::<M, true, $solo, MOTOR_STATE, true>(s, v, chunks, first, &call)
+                            }
+                            (false, true, false) => {
+                                $f::<M, false, $solo, MOTOR_STATE, true>(s, v, chunks, first, &call)
+                            }
                         }
                     })
                 };
@@ -257,9 +386,9 @@ impl LaneStepper {
             }};
         }
         match &mut self.isa {
-            Isa::X8(lanes) => run!(lanes, step_x8),
-            Isa::X4(lanes, true) => run!(lanes, step_x4_solo),
-            Isa::X4(lanes, false) => run!(lanes, step_x4),
+            Isa::X8(lanes) => run!(lanes, step_x8, false),
+            Isa::X4(lanes, true) => run!(lanes, step_x4, true),
+            Isa::X4(lanes, false) => run!(lanes, step_x4, false),
         }
     }
 
@@ -365,67 +494,153 @@ fn reset_lanes<M: LaneModel, L: Shuffle>(
     }
 }
 
-/// `steps` steps of the chunks `chunks` (the batch's chunks `first ..`), as a rollout's task
-/// advances them (`task::task`) under held per-trajectory speeds.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn step_lanes<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
-    s: &Settings,
-    shared: &VehicleLanes<L>,
-    chunks: &mut [Chunk<L>],
-    first: usize,
-    u: &[f64],
+/// What one call steps: trajectory `b` under the speeds `u[b n .. b n + n]` held over `steps`
+/// steps, of a batch of `batch`; `motor_rows`: the motor speeds in the state (`n` with
+/// first-order motors, else 0).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Call<'a> {
+    u: &'a [f64],
     n: usize,
     batch: usize,
     steps: usize,
+    motor_rows: usize,
+}
+
+/// `steps` steps of the chunks `chunks` (the batch's chunks `first ..`), as a rollout's task
+/// advances them (`task::task`) under held per-trajectory speeds: the state `[x, u]` of `D`
+/// components, `FX` the kernel with the effects (docs/design.md section 7, as the task's
+/// `FX`), `shared` the shared vehicle and its effect parameters.
+#[inline(always)]
+fn step_lanes<
+    M: LaneModel,
+    L: Shuffle,
+    const ZYX: bool,
+    const SOLO: bool,
+    const D: usize,
+    const FX: bool,
+>(
+    s: &Settings,
+    shared: (&VehicleLanes<L>, &EffectLanes<L>),
+    chunks: &mut [Chunk<L>],
+    first: usize,
+    call: &Call<'_>,
 ) {
     let w = L::W;
+    let Call {
+        u,
+        n,
+        batch,
+        steps,
+        motor_rows,
+    } = *call;
+    assert!(D >= 12 + motor_rows && (FX || D == 12));
     let axes = axes_of::<ZYX>(&s.options);
     let check = SampleCheck::<L>::new(s.options.sequence, s.dt, s.tol);
     let (tab, h, opts) = (s.tableau, s.dt, &s.options);
+    let with_rate = opts.rotor_acceleration;
     for (i, chunk) in chunks.iter_mut().enumerate() {
         if chunk.alive == 0 {
             continue;
         }
         let c = first + i;
-        let vehicle = chunk.vehicle.as_ref().unwrap_or(shared);
-        // The held speeds in lanes, mixed once: every stage of every step has this drive.
-        let drive = mix(
-            &vehicle.rotors,
-            #[inline(always)]
-            |r| L::from_fn(|l| u[(c * w + l).min(batch - 1) * n + r]),
-            #[inline(always)]
-            |_| L::splat(0.0),
-            opts.rotor_acceleration,
-        );
-        let (mut x, mut trig) = (chunk.x, chunk.trig);
+        let vehicle = chunk.vehicle.as_ref().unwrap_or(shared.0);
+        let effect = chunk.effects.as_ref().unwrap_or(shared.1);
+        // The held commands in lanes.
+        let mut command = [L::splat(0.0); MAX_MOTOR_ROTORS];
+        for r in 0..n {
+            command[r] = L::from_fn(|l| u[(c * w + l).min(batch - 1) * n + r]);
+        }
+        // Mixed once: every stage of every step has this drive (without motors; with them
+        // each stage mixes the motor speeds of its state, as a rollout's task).
+        let commanded = if motor_rows > 0 {
+            RotorDrive::zero()
+        } else {
+            RotorDrive::of(&mix(
+                &vehicle.rotors,
+                #[inline(always)]
+                |r| command[r],
+                #[inline(always)]
+                |_| L::splat(0.0),
+                with_rate,
+            ))
+        };
+        let mut z = [L::splat(0.0); D];
+        z[..12].copy_from_slice(&chunk.x);
+        z[12..12 + motor_rows].copy_from_slice(&chunk.u[..motor_rows]);
+        let mut trig = chunk.trig;
         let (mut measure, mut eta2) = (chunk.measure, chunk.eta2);
         let mut alive = chunk.alive;
         let mut taken = steps;
+        let wind = chunk.wind;
         for k in 0..steps {
             let t0 = trig;
-            x = tab.step_lanes(
+            z = tab.step_lanes(
                 h,
-                &x,
+                &z,
                 #[inline(always)]
-                |i, xi| {
+                |i, zi| {
+                    let xi = head(zi);
                     let trig = if i == 0 {
                         t0
                     } else {
                         Trig::of_lanes::<SOLO>([xi[3], xi[4], xi[5]])
                     };
-                    M::derivative::<L, false>(vehicle, opts, &axes, xi, &trig, &drive, None)
+                    let mut zd = [L::splat(0.0); D];
+                    let xd = if FX {
+                        let drive = effect_drive_of(
+                            effect,
+                            vehicle,
+                            #[inline(always)]
+                            |r| command[r],
+                            &commanded,
+                            zi,
+                            &mut zd,
+                            (12, motor_rows),
+                            with_rate,
+                            wind,
+                        );
+                        M::derivative::<L, true>(
+                            vehicle,
+                            opts,
+                            &axes,
+                            &xi,
+                            &trig,
+                            &drive,
+                            Some(effect),
+                        )
+                    } else {
+                        M::derivative::<L, false>(
+                            vehicle,
+                            opts,
+                            &axes,
+                            &xi,
+                            &trig,
+                            &commanded.drive(),
+                            None,
+                        )
+                    };
+                    zd[..12].copy_from_slice(&xd);
+                    zd
                 },
             );
+            let x = head(&z);
             trig = Trig::of_lanes::<SOLO>([x[3], x[4], x[5]]);
             let m = check.measure(&trig);
             let verdict = check.check(&x, m, (measure, eta2), 1);
-            let stopped = alive & verdict.failing;
+            let mut stopped = alive & verdict.failing;
+            // As a rollout: a non-finite motor speed stops the trajectory too.
+            let motor_failing = if motor_rows > 0 {
+                alive & !verdict.failing & !finite_rows(&z, 12, motor_rows)
+            } else {
+                0
+            };
+            stopped |= motor_failing;
             if stopped != 0 {
                 for l in (0..w).filter(|&l| stopped & (1 << l) != 0) {
                     let step = chunk.step[l] + k + 1;
                     chunk.step[l] = step;
-                    chunk.status[l] = if verdict.non_finite & (1 << l) != 0 {
+                    let non_finite = (verdict.non_finite | motor_failing) & (1 << l) != 0;
+                    chunk.status[l] = if non_finite {
                         Status::NonFinite { step }
                     } else {
                         Status::Singular { step }
@@ -443,7 +658,9 @@ fn step_lanes<M: LaneModel, L: Shuffle, const ZYX: bool, const SOLO: bool>(
         for l in (0..w).filter(|&l| alive & (1 << l) != 0) {
             chunk.step[l] += taken;
         }
-        (chunk.x, chunk.trig, chunk.measure, chunk.eta2) = (x, trig, measure, eta2);
+        chunk.x = head(&z);
+        chunk.u[..motor_rows].copy_from_slice(&z[12..12 + motor_rows]);
+        (chunk.trig, chunk.measure, chunk.eta2) = (trig, measure, eta2);
         chunk.alive = alive;
     }
 }
@@ -484,49 +701,29 @@ fn read_q_lanes<M: LaneModel, L: Shuffle>(
 
 // The functions compiled per instruction set: every lane operation runs inside one.
 
+// One step loop (`step_lanes`) per instruction set: `SOLO` (a single trajectory in every lane)
+// is a parameter of the 4-lane one; the 8-lane one never has it.
+
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx,fma,bmi1,bmi2,popcnt")]
-#[allow(clippy::too_many_arguments)]
-fn step_x8<M: LaneModel, const ZYX: bool>(
+fn step_x8<M: LaneModel, const ZYX: bool, const SOLO: bool, const D: usize, const FX: bool>(
     s: &Settings,
-    shared: &VehicleLanes<F64x8>,
+    shared: (&VehicleLanes<F64x8>, &EffectLanes<F64x8>),
     chunks: &mut [Chunk<F64x8>],
     first: usize,
-    u: &[f64],
-    n: usize,
-    batch: usize,
-    steps: usize,
+    call: &Call<'_>,
 ) {
-    step_lanes::<M, F64x8, ZYX, false>(s, shared, chunks, first, u, n, batch, steps)
+    step_lanes::<M, F64x8, ZYX, false, D, FX>(s, shared, chunks, first, call)
 }
 
 #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
-#[allow(clippy::too_many_arguments)]
-fn step_x4<M: LaneModel, const ZYX: bool>(
+fn step_x4<M: LaneModel, const ZYX: bool, const SOLO: bool, const D: usize, const FX: bool>(
     s: &Settings,
-    shared: &VehicleLanes<F64x4>,
+    shared: (&VehicleLanes<F64x4>, &EffectLanes<F64x4>),
     chunks: &mut [Chunk<F64x4>],
     first: usize,
-    u: &[f64],
-    n: usize,
-    batch: usize,
-    steps: usize,
+    call: &Call<'_>,
 ) {
-    step_lanes::<M, F64x4, ZYX, false>(s, shared, chunks, first, u, n, batch, steps)
-}
-
-#[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,popcnt")]
-#[allow(clippy::too_many_arguments)]
-fn step_x4_solo<M: LaneModel, const ZYX: bool>(
-    s: &Settings,
-    shared: &VehicleLanes<F64x4>,
-    chunks: &mut [Chunk<F64x4>],
-    first: usize,
-    u: &[f64],
-    n: usize,
-    batch: usize,
-    steps: usize,
-) {
-    step_lanes::<M, F64x4, ZYX, true>(s, shared, chunks, first, u, n, batch, steps)
+    step_lanes::<M, F64x4, ZYX, SOLO, D, FX>(s, shared, chunks, first, call)
 }
 
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx,fma,bmi1,bmi2,popcnt")]

@@ -397,13 +397,42 @@ pub(super) fn effect_drive<L: Shuffle, const D: usize>(
     z: &[L; D],
     z_dot: &mut [L; D],
     i: usize,
+    rows: (usize, usize),
+    with_rate: bool,
+    wind: [L; 3],
+) -> Drive<L> {
+    effect_drive_of(
+        fx,
+        vehicle,
+        #[inline(always)]
+        |r| speeds.command(i, r),
+        commanded,
+        z,
+        z_dot,
+        rows,
+        with_rate,
+        wind,
+    )
+}
+
+/// [`effect_drive`] with rotor `r`'s command at the stage given by `command(r)` (the
+/// stepper's held speeds, `stepping.rs`; a rollout's are [`TaskSpeeds::command`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn effect_drive_of<L: Shuffle, const D: usize>(
+    fx: &EffectLanes<L>,
+    vehicle: &VehicleLanes<L>,
+    command: impl Fn(usize) -> L,
+    commanded: &RotorDrive<L>,
+    z: &[L; D],
+    z_dot: &mut [L; D],
     (from, motor_rows): (usize, usize),
     with_rate: bool,
     wind: [L; 3],
 ) -> Drive<L> {
     let mut drive = if motor_rows > 0 {
         for r in 0..motor_rows {
-            z_dot[from + r] = fx.motor_rate(speeds.command(i, r), z[from + r]);
+            z_dot[from + r] = fx.motor_rate(command(r), z[from + r]);
         }
         let mut d = mix(
             &vehicle.rotors,
@@ -421,11 +450,7 @@ pub(super) fn effect_drive<L: Shuffle, const D: usize>(
         d
     } else {
         let mut d = commanded.drive();
-        fx.rotor_sums(
-            #[inline(always)]
-            |r| speeds.command(i, r),
-            &mut d,
-        );
+        fx.rotor_sums(command, &mut d);
         d
     };
     drive.wind = wind;
@@ -434,7 +459,7 @@ pub(super) fn effect_drive<L: Shuffle, const D: usize>(
 
 /// Components `0..12` of a chunk's state: the model's native state.
 #[inline(always)]
-fn head<L: Lane, const D: usize>(z: &[L; D]) -> LaneState<L> {
+pub(super) fn head<L: Lane, const D: usize>(z: &[L; D]) -> LaneState<L> {
     let mut x = [L::splat(0.0); 12];
     x.copy_from_slice(&z[..12]);
     x
