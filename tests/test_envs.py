@@ -131,3 +131,43 @@ def test_bad_arguments_are_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="actions"):
         env.step(np.zeros((3, 4)))
+
+
+CRAZYFLIE = fr.Vehicle.preset("crazyflie")  # first-order motors and drag
+
+
+def test_a_vehicle_with_motors_flies_and_observes_its_motor_speeds():
+    assert CRAZYFLIE.motor.time_constant > 0
+    env = gym.make("fastrotor/Hover-v0", vehicle=CRAZYFLIE, dt=0.002, control_every=2)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=1)
+    assert obs.shape == (26,)  # 18 + 4 actions + 4 motor speeds
+    np.testing.assert_allclose(obs[-4:], 0.0, atol=1e-6)  # episodes start at hover speed
+    obs, *_ = env.step(np.ones(4, dtype=np.float32))
+    lag = obs[-4:]
+    # Commanded 1.5 x hover: the motors move towards it, lagging behind.
+    assert np.all(lag > 0.0) and np.all(lag < 0.5), lag
+
+
+def test_motor_time_constants_are_randomized_per_episode_reproducibly():
+    kwargs = {"vehicle": CRAZYFLIE, "dt": 0.002, "randomize": {"motor_time_constant": 0.3}}
+    env = envs.HoverVectorEnv(8, **kwargs)
+    obs, _ = env.reset(seed=4)
+    assert obs.shape == (8, 26)
+    tau = env.engine.fleet.motor_time_constant.copy()
+    assert np.ptp(tau) > 0 and np.all(np.abs(tau / CRAZYFLIE.motor.time_constant - 1) <= 0.3)
+    a = np.ones((8, 4), dtype=np.float32)
+    lag = env.step(a)[0][:, -4:]
+    # A faster motor (smaller time constant) gets nearer the command in one step.
+    order = np.argsort(tau)
+    assert np.all(np.diff(lag[order, 0]) < 0), (tau[order], lag[order, 0])
+    again = envs.HoverVectorEnv(8, **kwargs)
+    obs2, _ = again.reset(seed=4)
+    np.testing.assert_array_equal(obs, obs2)
+    np.testing.assert_array_equal(again.engine.fleet.motor_time_constant, tau)
+    np.testing.assert_array_equal(again.step(a)[0], env.engine.observe()[0])
+
+
+def test_randomizing_an_ideal_motor_is_refused():
+    with pytest.raises(ValueError, match="motor_time_constant"):
+        envs.HoverVectorEnv(2, randomize={"motor_time_constant": 0.1})

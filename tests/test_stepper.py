@@ -290,4 +290,4 @@ def test_bad_motor_input_is_refused_naming_the_argument():
     with pytest.raises(ValueError, match=r"vehicles\[0\]\.motor\.time_constant"):
         st.reset(np.array([True, False]), np.zeros(12), vehicles=[PAPER, PAPER])
     with pytest.raises(ValueError, match=r"rotor_speeds"):
-        fr.Simulator(PAPER).stepper(np.zeros((2, 12))).rotor_speeds
+        _ = fr.Simulator(PAPER).stepper(np.zeros((2, 12))).rotor_speeds
