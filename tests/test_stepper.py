@@ -209,7 +209,9 @@ def test_stepper_with_motors_drag_and_wind_equals_the_rollout_bit_for_bit(model,
     calls = [2, 1, 4, 3]
     rows = [_speeds(c, batch) for c in range(len(calls))]
     u = np.concatenate([np.repeat(r[:, None, :], n, axis=1) for r, n in zip(rows, calls)], axis=1)
-    want_q, want_u = sim.rollout(q0, u, rotor_speeds0=u0, wind=wind[:, None, :], return_rotor_speeds=True)
+    # The rollout's wind held per step at the stepper's constant.
+    held = np.repeat(wind[:, None, :], u.shape[1], axis=1)
+    want_q, want_u = sim.rollout(q0, u, rotor_speeds0=u0, wind=held, return_rotor_speeds=True)
     st = sim.stepper(q0, rotor_speeds0=u0, wind=wind)
     assert st.has_motor
     np.testing.assert_array_equal(st.rotor_speeds, u0)

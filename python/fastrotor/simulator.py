@@ -516,7 +516,7 @@ class Simulator:
         u0 = None
         if rotor_speeds0 is not None:
             u0 = _checks.floats("rotor_speeds0", rotor_speeds0)
-            n = self.n_rotors
+            n = self.vehicle.n_rotors
             if u0.shape == (n,):
                 u0 = np.broadcast_to(u0, (batch, n))
             if u0.shape != (batch, n):

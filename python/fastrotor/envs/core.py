@@ -191,7 +191,8 @@ class _Engine:
             base = self.base
             for field, width in self.randomize.items():
                 scale = 1.0 + rng.uniform(-width, width, n)
-                nominal = np.asarray(getattr(base, field), dtype=float)
+                value = base.motor.time_constant if field == "motor_time_constant" else getattr(base, field)
+                nominal = np.asarray(value, dtype=float)
                 if field == "inertia":
                     fields[field][mask] = nominal[None] * scale[:, None, None]
                 else:
