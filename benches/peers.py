@@ -353,6 +353,29 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
     del buf
 
 
+def only_per_trajectory(numba_run: Any, batch: int, steps: int, threads: int, repeats: int) -> None:
+    """``--only-per-trajectory B``: issue 13's rows alone (a size that finishes on a loaded
+    machine), with their ratios to the compute-bound row and to numba, all from this run."""
+    rates: dict[str, float] = {}
+
+    def add(impl: str, model: str, b: int, n: int, th: int, secs: float) -> None:
+        rates[impl] = b * n / secs
+        print(f"  {impl:<55} B={b:<5} N={n:<5} threads={th}  {b * n / secs:>14,.0f} steps/s")
+
+    print(f"per-trajectory inputs (issue 13), B={batch}, N={steps}, ode4 N-E, load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}:")
+    per_trajectory_input_rows(add, numba_run, batch, steps, threads, repeats)
+    bound = rates["fastrotor shared input, record final"]
+    for impl, r in rates.items():
+        print(f"  {impl:<55} {r / bound:5.2f} of compute-bound")
+    for ours, theirs in (("stored, out reused", "stored, out reused"), ("cost", "cost")):
+        a = rates.get(f"fastrotor per-trajectory input, {ours}")
+        b = rates.get(f"numba prange per-trajectory input, {theirs}")
+        if a and b:
+            print(f"  per-trajectory input, {ours}: {a / b:.1f}x numba")
+    print(f"  load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+
 def native_x0(q0: np.ndarray) -> np.ndarray:
     """N-E native state [p, eta, v_body, omega_body] of canonical q (zyx)."""
     x = q0.copy()
@@ -635,6 +658,9 @@ def main() -> None:
     ap.add_argument("--ghz", type=float, default=None,
                     help="core clock under load for the peak estimate (default: nominal MHz of /proc/cpuinfo)")
     ap.add_argument("--json", default=os.path.join(os.path.dirname(__file__), "peers.json"))
+    ap.add_argument("--only-per-trajectory", type=int, default=None, metavar="B",
+                    help="run only issue 13's per-trajectory-input rows at batch B, print their ratios "
+                         "and write nothing")
     args = ap.parse_args()
     T, N, R = args.threads, args.steps, args.repeats
     batches = [1, 64, 1024] if args.quick else [1, 64, 1024, 8192]
@@ -650,6 +676,9 @@ def main() -> None:
     rp = rotorpy_peer()
     if rp is None:
         print("rotorpy: not installed, skipped (pip install rotorpy)")
+    if args.only_per_trajectory is not None:
+        only_per_trajectory(numba_run, args.only_per_trajectory, N, T, R)
+        return
     agree = check_agreement(numba_run)
     print("agreement with fastrotor N-E (max |difference| in q): "
           + ", ".join(f"{k} {v:.1e}" for k, v in agree.items()))

@@ -58,6 +58,31 @@ def test_cost_equals_numpy_from_a_stored_rollout(kernel, model, full):
     assert np.ptp(got) > 1e-3 * np.abs(got).max()
 
 
+@pytest.mark.parametrize("model", ["ne", "el", "rel"])
+@pytest.mark.parametrize("full", [False, True])
+def test_cost_without_rate_weights_skips_no_term(model, full):
+    """Q and Q_final weigh p and eta only: the fast kernels then sum the cost on the native
+    state's first six rows without converting to q (rollout/cost.rs, reads_rates); it must
+    still equal NumPy's on the stored canonical rollout, and a weight on one rate row must
+    change it (so both paths are exercised)."""
+    rng = np.random.default_rng(11)
+    sim = fr.Simulator(PAPER, model=model, scheme="ode4", dt=0.01)
+    batch = 21
+    u = HOVER + rng.uniform(-20, 20, size=(batch, N, 4))
+    q = np.zeros((12, 12))
+    q[:6, :6] = _spd(rng, 6) if full else np.diag(rng.uniform(1, 10, 6))
+    cost = fr.QuadraticCost(q, rng.uniform(0, 1e-2, 4), rng.normal(size=12), Q_final=2.0 * q)
+    got = sim.rollout(_q0(batch), u, cost=cost)
+    stored = sim.rollout(_q0(batch), u)
+    np.testing.assert_allclose(got, _numpy_cost(stored, u, cost, np.full(4, HOVER)), rtol=1e-12)
+    q_rate = q.copy()
+    q_rate[9, 9] = 5.0
+    with_rate = fr.QuadraticCost(q_rate, cost.R, cost.reference, Q_final=2.0 * q)
+    got_rate = sim.rollout(_q0(batch), u, cost=with_rate)
+    np.testing.assert_allclose(got_rate, _numpy_cost(stored, u, with_rate, np.full(4, HOVER)), rtol=1e-12)
+    assert np.all(got_rate > got)
+
+
 def test_shared_and_sinusoid_inputs_single_q0_and_u_ref():
     rng = np.random.default_rng(3)
     sim = fr.Simulator(PAPER, model="ne", scheme="ode3", dt=0.01)

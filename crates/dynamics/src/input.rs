@@ -328,6 +328,13 @@ pub trait InputBatch: Sync {
     }
     /// The input of trajectory `b`.
     fn get(&self, b: usize) -> Self::Item<'_>;
+    /// Trajectory `b`'s speeds as held rows in place, row-major `(steps, n_rotors)`, if the
+    /// batch is an array of them ([`HeldBatch`]): the fast kernels then gather them into lanes
+    /// straight from memory (`rollout/inputs.rs`) rather than asking
+    /// [`RotorInput::speed`] rotor by rotor. `None` (the default): ask.
+    fn held_rows(&self, _b: usize) -> Option<&[f64]> {
+        None
+    }
 }
 
 /// The same input for every trajectory of a batch.
@@ -402,5 +409,9 @@ impl<'a> InputBatch for HeldBatch<'a> {
             data: &self.data[b * per..(b + 1) * per],
             n_rotors: self.n_rotors,
         }
+    }
+    fn held_rows(&self, b: usize) -> Option<&[f64]> {
+        let per = self.steps * self.n_rotors;
+        Some(&self.data[b * per..(b + 1) * per])
     }
 }

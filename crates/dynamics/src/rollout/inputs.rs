@@ -43,6 +43,9 @@ pub(super) trait SpeedSource: Sync {
     /// Whether trajectory `b`'s input is held over each step
     /// ([`RotorInput::held_over_step`]).
     fn held(&self, b: usize) -> bool;
+    /// Trajectory `b`'s own held rows in place, row-major `(steps, n_rotors)`
+    /// ([`InputBatch::held_rows`]; `None` for a shared input or one that must be asked).
+    fn held_rows(&self, b: usize) -> Option<&[f64]>;
 }
 
 /// The inputs of a batch as a [`SpeedSource`].
@@ -98,6 +101,11 @@ impl<B: InputBatch> SpeedSource for BatchSpeeds<'_, B> {
         self.batch.get(b).held_over_step()
     }
 
+    fn held_rows(&self, b: usize) -> Option<&[f64]> {
+        self.batch.len()?;
+        self.batch.held_rows(b)
+    }
+
     fn sinusoid(&self, b: usize) -> Option<Vec<SineRotor<f64>>> {
         let input = self.batch.get(b);
         let s = input.as_sinusoid()?;
@@ -123,6 +131,9 @@ pub(super) struct TaskSpeeds<'a, L: Shuffle> {
     /// A sinusoid input, in lanes (one for a shared input, else one per chunk); any other
     /// input is asked rotor by rotor.
     sines: Vec<Option<SineLanes<L>>>,
+    /// Per chunk (per-trajectory inputs only), lane `l`'s held rows in place
+    /// ([`SpeedSource::held_rows`]), gathered into lanes straight from memory.
+    rows: Vec<Option<[&'a [f64]; 8]>>,
     /// What the source writes (plain doubles, lane `l` of entry `j` in `asked_speeds[j][l]`).
     asked_speeds: Vec<[f64; 8]>,
     asked_rates: Vec<[f64; 8]>,
@@ -162,6 +173,19 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
                 })
                 .collect()
         };
+        let rows = if shared {
+            Vec::new()
+        } else {
+            trajectories
+                .iter()
+                .map(|chunk| {
+                    let each: Option<Vec<&[f64]>> =
+                        (0..lanes).map(|l| source.held_rows(chunk[l])).collect();
+                    let each = each?;
+                    Some(std::array::from_fn(|l| each[l.min(lanes - 1)]))
+                })
+                .collect()
+        };
         let entries = stages * n_rotors;
         let rate_entries = if with_rate { entries } else { 0 };
         Self {
@@ -173,6 +197,7 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             shared,
             nodes,
             sines,
+            rows,
             asked_speeds: vec![[0.0; 8]; entries],
             asked_rates: vec![[0.0; 8]; rate_entries],
             speeds: vec![L::splat(0.0); entries],
@@ -193,6 +218,25 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
         let times = &at[..self.nodes.count];
         if let Some(sine) = &mut self.sines[if self.shared { 0 } else { chunk }] {
             return sine.eval(n, times, with_rate, speeds, rates);
+        }
+        if let Some(Some(rows)) = self.rows.get(chunk) {
+            // Held rows (a single node, zero rates): lane l's row `step` is `n` doubles in
+            // place; the rows `PREFETCH_STEPS` ahead are asked for now (each lane is a stream
+            // of its own, more than the hardware prefetcher follows).
+            let asked = &mut self.asked_speeds;
+            let at = step * n;
+            for l in 0..L::W {
+                let data = rows[l];
+                prefetch(data, at + PREFETCH_STEPS * n);
+                let row = &data[at..at + n];
+                for i in 0..n {
+                    asked[i][l] = row[i];
+                }
+            }
+            for i in 0..n {
+                speeds[i] = L::load(&asked[i]);
+            }
+            return;
         }
         let (asked, asked_rates) = (&mut self.asked_speeds, &mut self.asked_rates);
         self.source.ask(
@@ -244,6 +288,25 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             ));
         }
     }
+}
+
+/// How many steps ahead [`TaskSpeeds::evaluate`] prefetches held per-trajectory rows.
+const PREFETCH_STEPS: usize = 16;
+
+/// Asks the processor to fetch `data[at]`'s cache line (nothing past the end of `data`).
+#[inline(always)]
+fn prefetch(data: &[f64], at: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if at < data.len() {
+        // SAFETY: `at` is in bounds, and a prefetch only hints the cache (it reads nothing
+        // and never faults); SSE, which it needs, is baseline on x86_64.
+        unsafe {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            _mm_prefetch::<_MM_HINT_T0>(data.as_ptr().add(at).cast::<i8>());
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (data, at);
 }
 
 /// What the mixer makes of the commanded speeds, as the kernels keep it per stage: the

@@ -91,7 +91,8 @@ fn join<L: Lane>(a: Vec3<L>, b: Vec3<L>, c: Vec3<L>, d: Vec3<L>) -> LaneState<L>
     ]
 }
 
-/// A model's right-hand side and coordinate maps, per lane.
+/// A model's right-hand side and coordinate maps, per lane. Rows `0..6` of every native state
+/// are `(p, eta)`, as in canonical `q` (the cost relies on it: `task.rs`).
 pub trait LaneModel: Copy + Send + Sync + 'static {
     /// Native state of canonical `q` (the identity for the Euler-Lagrange models).
     fn native_from_q<L: Lane>(axes: &SequenceAxes, q: &LaneState<L>) -> LaneState<L>;
@@ -204,7 +205,16 @@ pub(super) fn body_accelerations<L: Lane, const FX: bool>(
     let mut m = body_torque_lanes(vehicle.rotor_inertia, options, omega, drive);
     if let (true, Some(fx)) = (FX, effects) {
         if fx.any_drag {
-            let f = fx.drag(drive, &r_t_mul, p_dot, v, omega);
+            // A closure of its own, inlined: `&r_t_mul` would be called through `&F`'s `Fn`
+            // impl, which may stay out of line and so lack the kernel's target features.
+            let f = fx.drag(
+                drive,
+                #[inline(always)]
+                |w| r_t_mul(w),
+                p_dot,
+                v,
+                omega,
+            );
             let world = r_t_mul(f.world_force);
             for j in 0..3 {
                 v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);

@@ -275,8 +275,12 @@ pub(super) fn task<
             if let Some(sink) = job.cost {
                 let q = if k == 0 {
                     std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[c][l]][i]))
-                } else {
+                } else if sink.cost.reads_rates() {
                     M::q_from_native(&axes, &native, &trig)
+                } else {
+                    // Rows 0..6 of every native state here are `(p, eta)`, as in q; the
+                    // cost weighs no other row (`QuadraticCost::reads_rates`).
+                    native
                 };
                 costs[c] = costs[c] + sink.cost.state(k, job.steps, &q);
             }
