@@ -421,14 +421,14 @@ impl Simulator {
             ));
         }
         crate::input::check_speeds(u, n, "u")?;
-        if let Some(ud) = u_dot {
-            if ud.len() != n {
-                return Err(Error::shape(
-                    "u_dot",
-                    format!("({n},)"),
-                    format!("({},)", ud.len()),
-                ));
-            }
+        if let Some(ud) = u_dot
+            && ud.len() != n
+        {
+            return Err(Error::shape(
+                "u_dot",
+                format!("({n},)"),
+                format!("({},)", ud.len()),
+            ));
         }
         let drive = match u_dot {
             Some(ud) => self.mixer.drive_with_rate(|i| u[i], |i| ud[i]),
@@ -526,14 +526,14 @@ impl Simulator {
                 input.n_rotors(),
             ));
         }
-        if let Some(have) = input.steps() {
-            if have < steps {
-                return Err(Error::shape(
-                    "u",
-                    format!("at least steps = {steps} rows"),
-                    have,
-                ));
-            }
+        if let Some(have) = input.steps()
+            && have < steps
+        {
+            return Err(Error::shape(
+                "u",
+                format!("at least steps = {steps} rows"),
+                have,
+            ));
         }
         Ok(())
     }
@@ -683,10 +683,10 @@ impl Simulator {
         speeds: Option<&mut [f64]>,
     ) -> Result<()> {
         if !self.has_effects(extras) {
-            if let Some(s) = speeds {
-                if !s.is_empty() {
-                    return Err(no_motor("speeds"));
-                }
+            if let Some(s) = speeds
+                && !s.is_empty()
+            {
+                return Err(no_motor("speeds"));
             }
             return self.rollout_into(q0, input, steps, trajectory, out);
         }
@@ -1025,14 +1025,14 @@ impl Simulator {
         cost: Option<&cost::CostSink<'_>>,
     ) -> Result<Vec<Result<()>>> {
         let batch = q0.len();
-        if let Some(n) = inputs.len() {
-            if n != batch {
-                return Err(Error::shape(
-                    "u",
-                    format!("batch of {batch} (as q0)"),
-                    format!("batch of {n}"),
-                ));
-            }
+        if let Some(n) = inputs.len()
+            && n != batch
+        {
+            return Err(Error::shape(
+                "u",
+                format!("batch of {batch} (as q0)"),
+                format!("batch of {n}"),
+            ));
         }
         if batch > 0 {
             self.check_input(&inputs.get(0), steps)?;
@@ -1170,19 +1170,18 @@ impl Simulator {
         let n = self.mixer.n_rotors();
         let motor_of = |b: usize| vehicles.map_or(&self.vehicle.motor, |v| &v[b].motor);
         let motor = !motor_of(0).is_ideal();
-        if vehicles.is_some() {
-            if let Some(b) = (0..batch).find(|&b| motor_of(b).is_ideal() == motor) {
-                if b > 0 {
-                    return Err(Error::invalid(
-                        format!("vehicles[{b}].motor.time_constant"),
-                        format!(
-                            "{} as vehicles[0] (one batch has first-order motors or ideal ones, not both)",
-                            if motor { "> 0" } else { "0" }
-                        ),
-                        motor_of(b).time_constant,
-                    ));
-                }
-            }
+        if vehicles.is_some()
+            && let Some(b) = (0..batch).find(|&b| motor_of(b).is_ideal() == motor)
+            && b > 0
+        {
+            return Err(Error::invalid(
+                format!("vehicles[{b}].motor.time_constant"),
+                format!(
+                    "{} as vehicles[0] (one batch has first-order motors or ideal ones, not both)",
+                    if motor { "> 0" } else { "0" }
+                ),
+                motor_of(b).time_constant,
+            ));
         }
         match extras.winds.len() {
             0 | 1 => {}

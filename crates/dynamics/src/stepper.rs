@@ -295,17 +295,17 @@ impl Simulator {
             }
         };
         let motor = !vehicles.map_or(self.vehicle(), |v| &v[0]).motor.is_ideal();
-        if let Some(v) = vehicles {
-            if let Some(b) = v.iter().position(|v| v.motor.is_ideal() == motor) {
-                return Err(Error::invalid(
-                    format!("vehicles[{b}].motor.time_constant"),
-                    format!(
-                        "{} as vehicles[0] (one batch has first-order motors or ideal ones, not both)",
-                        if motor { "> 0" } else { "0" }
-                    ),
-                    v[b].motor.time_constant,
-                ));
-            }
+        if let Some(v) = vehicles
+            && let Some(b) = v.iter().position(|v| v.motor.is_ideal() == motor)
+        {
+            return Err(Error::invalid(
+                format!("vehicles[{b}].motor.time_constant"),
+                format!(
+                    "{} as vehicles[0] (one batch has first-order motors or ideal ones, not both)",
+                    if motor { "> 0" } else { "0" }
+                ),
+                v[b].motor.time_constant,
+            ));
         }
         let winds: Vec<[f64; 3]> = match winds.len() {
             0 => Vec::new(),

@@ -200,16 +200,15 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
                     speeds[i]
                 )));
             }
-            if with_motor {
-                if let Some(i) = speeds
+            if with_motor
+                && let Some(i) = speeds
                     .iter()
                     .position(|&u| u < motor.speed_min || u > motor.speed_max)
-                {
-                    return Err(no_trim(format!(
-                        "rotor {i} needs {} rad/s, outside the motor's [{}, {}] rad/s",
-                        speeds[i], motor.speed_min, motor.speed_max
-                    )));
-                }
+            {
+                return Err(no_trim(format!(
+                    "rotor {i} needs {} rad/s, outside the motor's [{}, {}] rad/s",
+                    speeds[i], motor.speed_min, motor.speed_max
+                )));
             }
             return Ok(Trim {
                 q: state(&x.as_slice()[..3]),
@@ -231,11 +230,12 @@ pub fn trim(sim: &Simulator, velocity: [f64; 3], yaw_rate: f64, wind: [f64; 3]) 
         let mut accepted = None;
         while scale > 1e-6 {
             let trial = &x - &step * scale;
-            if let Ok(next) = evaluate(&trial) {
-                if next.0.amax() < size && next.0.iter().all(|v| v.is_finite()) {
-                    accepted = Some((trial, next));
-                    break;
-                }
+            if let Ok(next) = evaluate(&trial)
+                && next.0.amax() < size
+                && next.0.iter().all(|v| v.is_finite())
+            {
+                accepted = Some((trial, next));
+                break;
             }
             scale *= 0.5;
         }

@@ -413,10 +413,10 @@ impl Session {
                 self.stopped = true;
             }
         }
-        if self.sample.is_multiple_of(self.record_every) {
-            if let Some(rec) = self.records.as_mut() {
-                rec.put(self.sample / self.record_every, t, q, &out, &self.state.u);
-            }
+        if self.sample.is_multiple_of(self.record_every)
+            && let Some(rec) = self.records.as_mut()
+        {
+            rec.put(self.sample / self.record_every, t, q, &out, &self.state.u);
         }
         self.sample += 1;
         &self.state.u

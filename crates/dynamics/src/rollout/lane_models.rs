@@ -203,24 +203,25 @@ pub(super) fn body_accelerations<L: Lane, const FX: bool>(
     let mut v_dot = axpy(&r_t_e3, -vehicle.gravity, &cross(v, omega));
     v_dot[2] = drive.thrust.mul_add(vehicle.inv_mass, v_dot[2]);
     let mut m = body_torque_lanes(vehicle.rotor_inertia, options, omega, drive);
-    if let (true, Some(fx)) = (FX, effects) {
-        if fx.any_drag {
-            // A closure of its own, inlined: `&r_t_mul` would be called through `&F`'s `Fn`
-            // impl, which may stay out of line and so lack the kernel's target features.
-            let f = fx.drag(
-                drive,
-                #[inline(always)]
-                |w| r_t_mul(w),
-                p_dot,
-                v,
-                omega,
-            );
-            let world = r_t_mul(f.world_force);
-            for j in 0..3 {
-                v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);
-            }
-            m = add(&m, &f.moment);
+    if let (true, Some(fx)) = (FX, effects)
+        && fx.any_drag
+    {
+        // A closure of its own, inlined: `&r_t_mul` would be called through `&F`'s `Fn`
+        // impl, which may stay out of line and so lack the kernel's target features.
+        #[allow(clippy::redundant_closure)]
+        let f = fx.drag(
+            drive,
+            #[inline(always)]
+            |w| r_t_mul(w),
+            p_dot,
+            v,
+            omega,
+        );
+        let world = r_t_mul(f.world_force);
+        for j in 0..3 {
+            v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);
         }
+        m = add(&m, &f.moment);
     }
     let gyro = cross(omega, &mat_vec(&vehicle.inertia, omega));
     let omega_dot = mat_vec(&vehicle.inertia_inv, &sub(&m, &gyro));
@@ -270,20 +271,20 @@ fn lagrange<L: Lane, const FX: bool>(
     );
     let mut m = body_torque_lanes(vehicle.rotor_inertia, options, &omega, drive);
     let mut drag_force = None;
-    if let (true, Some(fx)) = (FX, effects) {
-        if fx.any_drag {
-            let v = k.r_t_mul(p_dot);
-            let f = fx.drag(
-                drive,
-                #[inline(always)]
-                |w| k.r_t_mul(w),
-                &p_dot,
-                &v,
-                &omega,
-            );
-            m = add(&m, &f.moment);
-            drag_force = Some(add(&k.r_mul(f.body_force), &f.world_force));
-        }
+    if let (true, Some(fx)) = (FX, effects)
+        && fx.any_drag
+    {
+        let v = k.r_t_mul(p_dot);
+        let f = fx.drag(
+            drive,
+            #[inline(always)]
+            |w| k.r_t_mul(w),
+            &p_dot,
+            &v,
+            &omega,
+        );
+        m = add(&m, &f.moment);
+        drag_force = Some(add(&k.r_mul(f.body_force), &f.world_force));
     }
     let tau = if revised { k.w_t_mul(&m) } else { m };
     // eta_ddot = J_R^-1 (tau - C eta_dot) with J_R = W^T J W applied as W^-1 J^-1 W^-T: the
