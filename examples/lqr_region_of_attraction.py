@@ -77,27 +77,16 @@ def step_response(times: np.ndarray, x: np.ndarray, target: float) -> tuple[floa
 
 def fly_ne(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarray, steps: int, dt: float) -> np.ndarray:
     """Closed loop on the N-E plant, batched: ``q0`` (B, 12) -> states (steps + 1, B, 12) (NaN
-    from a failure on). Without drag one ``fr.Stepper``; with drag (which the stepper does not
-    carry yet) one batched one-step rollout per control step."""
+    from a failure on), one ``fr.Stepper`` (it carries the vehicle's drag)."""
     sim = fr.Simulator(veh, model="ne", scheme="ode4", dt=dt)
     u_max = 2.0 * veh.hover_speed
     out = np.empty((steps + 1,) + q0.shape)
     out[0] = q0
-    plant = sim.stepper(q0) if veh.drag.is_zero else None
-    q = q0.copy()
+    plant = sim.stepper(q0)
     for k in range(steps):
-        if plant is not None:
-            q = plant.q
-        u = np.clip(ctrl.u_trim - np.nan_to_num(q - reference(ref, k, dt)) @ ctrl.K.T, 0.0, u_max)
-        if plant is not None:
-            plant.step(u)
-            out[k + 1] = plant.q
-        else:
-            alive = np.isfinite(q).all(axis=1)
-            q = np.full_like(q, np.nan)
-            if alive.any():
-                q[alive] = sim.rollout(out[k][alive], u[alive, None, :], on_error="nan")[:, -1]
-            out[k + 1] = q
+        u = np.clip(ctrl.u_trim - np.nan_to_num(plant.q - reference(ref, k, dt)) @ ctrl.K.T, 0.0, u_max)
+        plant.step(u)
+        out[k + 1] = plant.q
     return out
 
 
