@@ -1,0 +1,59 @@
+"""Issue 10's cost goal: a compute-bound step with every effect of docs/design.md section 7 on,
+against the ideal step, on the fast kernels, side by side in one process (a benchmark, not a test).
+
+    python benches/effects_cost.py [--batch 1024] [--steps 200] [--repeats 7]
+
+Each model: ``record="final"``, ``ode4``, dt = 10 ms, the paper's sinusoidal inputs; effects =
+a 30 ms first-order motor, linear, parasitic and rotor drag, and a sinusoidal wind. Goal: at most
+1.3x the ideal step. Best of ``--repeats``; prints the load average before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from typing import Callable
+
+import numpy as np
+
+import fastrotor as fr
+
+
+def best(f: Callable[[], object], repeats: int) -> float:
+    f()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args()
+    base = fr.Vehicle.preset("paper")
+    fx = base.replace(
+        motor=fr.Motor(time_constant=0.03, speed_min=0.0, speed_max=900.0),
+        drag=fr.Drag(linear=(0.25, 0.25, 0.25), parasitic=(0.1, 0.1, 0.2), rotor=(1e-4, 1e-4)),
+    )
+    q0 = np.zeros((args.batch, 12))
+    q0[:, 3:6] = np.random.default_rng(0).normal(0.0, 0.1, (args.batch, 3))
+    u = fr.Sinusoid.paper()
+    wind = fr.Sinusoid(offset=[1.0, 0.5, 0.0], amplitude=[0.5, 0.5, 0.1], omega=[1.0, 1.3, 0.7], phase=[0, 0, 0])
+    print(f"load {os.getloadavg()}, B = {args.batch}, N = {args.steps}, ode4, record final")
+    for m in fr.MODELS + ("ne-quat",):
+        ideal = fr.Simulator(base, model=m, scheme="ode4", dt=0.01, record="final")
+        eff = fr.Simulator(fx, model=m, scheme="ode4", dt=0.01, record="final")
+        t0 = best(lambda s=ideal: s.rollout(q0, u, steps=args.steps), args.repeats)
+        t1 = best(lambda s=eff: s.rollout(q0, u, steps=args.steps, wind=wind), args.repeats)
+        print(f"{m:8s} ideal {t0 * 1e3:8.2f} ms  effects {t1 * 1e3:8.2f} ms  effects / ideal {t1 / t0:.2f}x")
+    print(f"load {os.getloadavg()}")
+
+
+if __name__ == "__main__":
+    main()
