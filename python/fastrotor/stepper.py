@@ -61,7 +61,8 @@ class Stepper:
       clamped to the motor's bounds, start them, as a rollout's default).
 
     Thread safety: calls from several threads are serialized by a lock inside (each runs whole,
-    with the GIL released); they never interleave inside a step.
+    with the GIL released, except calls of at most 16 trajectory-steps, which are cheaper with it
+    held); they never interleave inside a step.
     """
 
     OK = 0
