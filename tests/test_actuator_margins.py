@@ -25,3 +25,19 @@ def test_slower_motors_shrink_the_ne_margin():
         assert d["ne"]["status"] in ("attitude_limit", "saturated", "non_finite", "singularity"), label
     table = format_table(res)
     assert table.count("\n") == 2 + len(CASES) and "| tau_m = 40 ms |" in table
+
+
+def test_actuator_text_names_each_time_constant():
+    """The report's sentence on the actuator table names each motor by its time constant (the
+    row key "tau_m = 20 ms" read back as "20 ms"), and the lead rows beside their base rows."""
+    from fastrotor.experiments.report import actuator_text
+
+    rows = {
+        "ideal": {"ne": 33.1, "mujoco": 1.17},
+        "tau_m = 20 ms": {"ne": 24.5, "mujoco": 27.4},
+        "tau_m = 70 ms": {"ne": 11.0, "mujoco": 11.1},
+        "tau_m = 20 ms + lead": {"ne": 13.6, "mujoco": 19.4},
+    }
+    text = actuator_text({"rows": rows, "plants": ["ne", "mujoco"], "lead": 0.5})
+    assert "20 ms: N-E 24.5 / MuJoCo 27.4, 70 ms: N-E 11 / MuJoCo 11.1 (at most 12% apart)" in text
+    assert "20 ms: ne 24.5 -> 13.6, mujoco 27.4 -> 19.4" in text

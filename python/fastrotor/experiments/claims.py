@@ -252,7 +252,7 @@ def _why_tilt(kind: str, passed: bool, fam: dict[str, list[dict[str, Any]]], key
     first = {c: v[0][1] for c, v in curves.items()}
     same_level = max(first.values()) / max(min(first.values()), 1e-300) - 1 <= TILT_FLAT
     level = (
-        f"At tilt {lo:g} rad the three compensations have the {'same' if same_level else 'different'} margin ("
+        f"At tilt {lo:g} rad the three compensations have {'the same margin' if same_level else 'different margins'} ("
         + ", ".join(f"{c} {v:.3g}" for c, v in first.items())
         + ")"
         + (": the limit there is the sampled loop with its motors, not the model inverted." if same_level else ".")

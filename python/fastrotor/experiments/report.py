@@ -463,7 +463,10 @@ def actuator_text(am: dict[str, Any]) -> str:
         diffs = {k: abs(rows[k]["mujoco"] / rows[k]["ne"] - 1) for k in motors if rows[k]["ne"] and rows[k]["mujoco"]}
         parts.append(
             "With the same first-order motor on both plants the margins are "
-            + ", ".join(f"{k[9:]}: N-E {rows[k]['ne']:.3g} / MuJoCo {rows[k]['mujoco']:.3g}" for k in motors)
+            + ", ".join(
+                f"{k.removeprefix('tau_m = ')}: N-E {rows[k]['ne']:.3g} / MuJoCo {rows[k]['mujoco']:.3g}"
+                for k in motors
+            )
             + (f" (at most {100 * max(diffs.values()):.0f}% apart)" if diffs else "")
             + ": the servo step was the gap, and a slower motor lowers the margin on both plants (its lag adds phase "
             "to the sampled attitude loop)."
@@ -474,7 +477,7 @@ def actuator_text(am: dict[str, Any]) -> str:
         for k in leads:
             base = rows.get(k.replace(" + lead", ""), {})
             cells.append(
-                f"{k[9:].replace(' + lead', '')}: "
+                f"{k.removeprefix('tau_m = ').replace(' + lead', '')}: "
                 + ", ".join(
                     f"{p} {base.get(p, float('nan')):.3g} -> {rows[k][p]:.3g}"
                     for p in am["plants"]
@@ -557,6 +560,17 @@ def _control_section(ctl: dict[str, Any]) -> list[str]:
                 lines.append(
                     f"| {plant} | {row['tilt']:g} | {row['rate']:.3g} | {row['yaw']} | " + " | ".join(cells) + " |"
                 )
+        st = ctl.get("margin_vs_tilt_settings") or {}
+        if "mujoco" in mvt and "ne" in mvt and st.get("rel_tol"):
+            tol = st["rel_tol"]
+            lines += [
+                "",
+                f"Each MuJoCo search starts on [m / {st['mujoco_seed_span']:g}, {st['mujoco_seed_span']:g} m] around the "
+                "N-E plant's margin m of the same loop, whose geometric midpoint is m itself, and stops once its "
+                f"bracket is {100 * tol['mujoco']:g}% wide (all gains) or {100 * tol.get('mujoco_ki', tol['mujoco']):g}% "
+                "(Ki alone): a MuJoCo margin with the N-E plant's digits means stable at m and unstable within that "
+                "width above it, not a copied number.",
+            ]
     cl = ctl.get("continuous_limit")
     if cl:
         lines += [
