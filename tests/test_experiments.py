@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import re
 import subprocess
 import sys
@@ -105,6 +106,42 @@ def test_parallel_margins_find_the_margin_from_any_bracket(bracket):
     assert tilt_study.seeded_bracket(None) == tilt_study.MUJOCO_BRACKET
     assert tilt_study.seeded_bracket(0.0) == tilt_study.MUJOCO_BRACKET
     assert tilt_study.seeded_bracket(20.0) == (20.0 / tilt_study.SEED_SPAN, 20.0 * tilt_study.SEED_SPAN)
+
+
+def test_w_singular_min_separates_the_yaw_modes():
+    """Along a tangent-yaw helix (a steady bank, zero pitch) W(eta_ref) is a rotation, all its
+    singular values 1; along a held-yaw helix roll and pitch swing and W's smallest singular
+    value falls with the demanded tilt, below cos(tilt) at the largest."""
+    from fastrotor.experiments import tilt_study
+
+    vehicle = closed_loop.scenario_objects(True)[0]
+    members = {(m.tilt, m.yaw): m for m in tilt_study.family(vehicle, False)}
+    for tilt in tilt_study.TILTS:
+        assert members[(tilt, "tangent")].w_singular_min == pytest.approx(1.0, abs=1e-6)
+    held = [members[(t, "held")].w_singular_min for t in tilt_study.TILTS]
+    assert all(a > b for a, b in zip(held, held[1:]))
+    assert held[-1] < math.cos(tilt_study.TILTS[-1])
+
+
+def test_why_tilt_names_the_geometry():
+    """The mechanism sentence of a tilt claim says whether E-L lost margin and what W is along
+    the largest-tilt reference: a rotation (tangent yaw) or a loss of gain (held yaw)."""
+    from fastrotor.experiments.claims import _why_tilt
+
+    def rows(margins, sigma):
+        return [
+            {"tilt": t, "yaw": "held", "margin": m, "margin_ki": m, "w_singular_min": s}
+            for t, m, s in zip((0.05, 0.8), margins, sigma)
+        ]
+
+    falls = {"el": rows((20.0, 2.0), (0.97, 0.53)), "rel": rows((21.0, 20.0), (0.97, 0.53))}
+    falls["none"] = falls["rel"]
+    text = _why_tilt("falls", True, falls, "margin", "held", "E-L -90%")
+    assert "r-E-L's exact inversion keeps" in text and "falls to 0.530" in text
+    keeps = {"el": rows((20.0, 23.0), (1.0, 1.0)), "rel": rows((21.0, 18.0), (1.0, 1.0))}
+    keeps["none"] = keeps["rel"]
+    text = _why_tilt("falls", False, keeps, "margin", "held", "E-L +15%")
+    assert "E-L does not lose margin" in text and "is a rotation to 1.000" in text and "(+15%)" in text
 
 
 def test_experiment_plants_are_checked():

@@ -204,6 +204,9 @@ def _rotor_acceleration_claims(ra: dict[str, Any]) -> Claim:
 #: below (1 - this) of it; the factor r-E-L / E-L at the largest tilt; the agreement of the
 #: plants on each margin.
 TILT_FLAT = 0.05
+#: ``W(eta_ref)`` counts as a rotation (E-L's ``W^T`` error keeps the loop gain) when its smallest
+#: singular value along the reference is at least this.
+W_ROTATION = 0.98
 TILT_RATIO = 2.0
 PLANT_AGREEMENT = 0.25
 #: The continuous-time limit: r-E-L's Ki limit within this fraction of kp kd / ki, E-L's at
@@ -265,11 +268,32 @@ def _why_tilt(kind: str, passed: bool, fam: dict[str, list[dict[str, Any]]], key
             "thrust and rotor-speed headroom of the tilted helix, the cascade through the position loop), not "
             "E-L's W^T error."
         )
-    else:
+    elif ch.get("el", 0.0) < -TILT_FLAT:
         cause = (
             f"From {lo:g} to {hi:g} rad they part ({moves}): r-E-L's exact inversion keeps what E-L's W^T error "
             "(and none's missing Coriolis terms) lose as the attitude tilts."
         )
+    else:
+        cause = (
+            f"From {lo:g} to {hi:g} rad they part ({moves}), but E-L does not lose margin: its W^T error does not "
+            "cost this loop gain here."
+        )
+    top = next((r for r in fam["rel"] if r["yaw"] == yaw and r["tilt"] == hi), {})
+    sigma = top.get("w_singular_min")
+    if sigma is not None:
+        if sigma >= W_ROTATION:
+            cause += (
+                f" Along the {hi:g} rad reference W(eta_ref) is a rotation to {sigma:.3f} (its smallest singular "
+                "value; 1 for a steady bank with zero pitch, W = R_x(phi)): E-L's W^T error there couples pitch and "
+                f"yaw without shrinking the loop's gain, so E-L's change ({100 * ch.get('el', math.nan):+.0f}%) is that "
+                "coupling's alone."
+            )
+        else:
+            cause += (
+                f" Along the {hi:g} rad reference W(eta_ref)'s smallest singular value falls to {sigma:.3f} (roll and "
+                "pitch swing together): E-L's W^T error takes that much gain out of its attitude loop in one "
+                "direction."
+            )
     if kind == "flat" and "none" in ch and math.isfinite(ch["rel"] - ch["none"]):
         if abs(ch["rel"] - ch["none"]) <= TILT_FLAT:
             cause += (

@@ -57,6 +57,7 @@ from ..control import (
     run_together,
 )
 from ..control.loop import _scale
+from ..kinematics import w_matrix
 from ..vehicle import Vehicle
 from .scenario import CONTROL_SCENARIO
 
@@ -94,12 +95,37 @@ SEED_SPAN = 1.25
 
 @dataclass(frozen=True)
 class FamilyMember:
-    """One helix of the family: the tilt it demands (rad), its rate (rad/s), its yaw mode."""
+    """One helix of the family: the tilt it demands (rad), its rate (rad/s), its yaw mode, and
+    ``w_singular_min``: the smallest singular value of ``W(eta_ref)`` along the reference
+    (:func:`w_singular_min`; 1 where ``W`` is a rotation)."""
 
     tilt: float
     rate: float
     yaw: Literal["held", "tangent"]
     helix: Helix
+    w_singular_min: float
+
+
+#: Reference samples per helix period for :func:`w_singular_min`.
+W_SAMPLES = 64
+
+
+def w_singular_min(vehicle: Vehicle, helix: Helix) -> float:
+    """The smallest singular value of ``W(eta_ref(t))`` over one period of ``helix`` (the
+    attitude its acceleration and yaw demand, :func:`~fastrotor.control.reference_state`).
+
+    E-L's inversion differs from the exact one by ``W^T`` (module docs). Where ``W`` is a rotation
+    (all singular values 1: a steady bank with zero pitch, ``W = R_x(phi)`` for ``zyx``) that
+    error couples the axes but keeps the loop gain; where roll and pitch swing together its
+    singular values fall below 1 and E-L's attitude loop loses gain along that direction."""
+    period = 2.0 * math.pi / helix.rate
+    eta = np.array(
+        [
+            reference_state(helix, vehicle, t=t, max_tilt=FAMILY_MAX_TILT)[3:6]
+            for t in np.linspace(0.0, period, W_SAMPLES, endpoint=False)
+        ]
+    )
+    return float(np.linalg.svd(w_matrix(eta), compute_uv=False).min())
 
 
 def rate_for_tilt(tilt: float, radius: float, gravity: float) -> float:
@@ -124,7 +150,8 @@ def family(vehicle: Vehicle, quick: bool, plant: str = "ne") -> list[FamilyMembe
     for tilt in tilts(quick, plant):
         rate = rate_for_tilt(tilt, base.radius, vehicle.gravity)
         for yaw in YAWS_QUICK if quick else YAWS:
-            out.append(FamilyMember(tilt, rate, yaw, replace(base, rate=rate, yaw=yaw)))
+            helix = replace(base, rate=rate, yaw=yaw)
+            out.append(FamilyMember(tilt, rate, yaw, helix, w_singular_min(vehicle, helix)))
     return out
 
 
@@ -151,7 +178,7 @@ def margins_ne(
         loop = _loop(vehicle, "ne", c)
         for m in members:
             q0 = start_state(vehicle, m.helix)
-            row: dict[str, Any] = {"tilt": m.tilt, "rate": m.rate, "yaw": m.yaw}
+            row: dict[str, Any] = {"tilt": m.tilt, "rate": m.rate, "yaw": m.yaw, "w_singular_min": m.w_singular_min}
             for sc, key in zip(SCALINGS, ("margin", "margin_ki")):
                 row[key] = loop.margin(q0, m.helix, gains, scaling=sc, steps=steps, rel_tol=rel_tol).margin
             row["nominal"] = _status(loop.run(q0, m.helix, gains, steps=steps, record_every=None))
@@ -345,6 +372,7 @@ def mujoco_rows(members: Sequence[FamilyMember], found: Sequence[dict[str, Any]]
                     "tilt": m.tilt,
                     "rate": m.rate,
                     "yaw": m.yaw,
+                    "w_singular_min": m.w_singular_min,
                     "margin": by_key[(c, k, "attitude")]["margin"],
                     "margin_ki": by_key[(c, k, "ki")]["margin"],
                     "lowest_run": by_key[(c, k, "attitude")]["at_lower_edge"],
