@@ -19,7 +19,13 @@ discrete Riccati gain (``fr.control.lqr``). Each gain then flies
    gain designed on ``el`` differs. The reference moves, ``p_ref(t) = v t``; the sweep perturbs
    roll and pitch about the trim's attitude, on the N-E plant and on MuJoCo
    (``MujocoPlantBatch``, a coarser grid: its copies step one by one with drag). Also printed:
-   the closed-loop eigenvalues of each gain on the true (N-E) linearization.
+   the closed-loop eigenvalues of each gain on the true (N-E) linearization. Both plants fly
+   this sweep with the same first-order motors (``--motor-ms``, 30 ms by default; the N-E plant
+   then carries the rotor-acceleration reaction MuJoCo's hinges have): with ideal actuators
+   MuJoCo's rotor servo turns every new command into a speed step whose reaction ``Jr du``
+   kicks the pitched frame, and the trim start itself diverges there (printed: the same start
+   with a 100x smaller rotor inertia holds), which the N-E plant, whose ideal speeds carry no
+   such torque, never sees.
 
 Run: ``python examples/lqr_region_of_attraction.py`` (``--grid 41 --seconds 6`` by default;
 MuJoCo is skipped if it is not installed).
@@ -77,12 +83,14 @@ def step_response(times: np.ndarray, x: np.ndarray, target: float) -> tuple[floa
 
 def fly_ne(veh: fr.Vehicle, ctrl: fr.control.LQR, q0: np.ndarray, ref: np.ndarray, steps: int, dt: float) -> np.ndarray:
     """Closed loop on the N-E plant, batched: ``q0`` (B, 12) -> states (steps + 1, B, 12) (NaN
-    from a failure on), one ``fr.Stepper`` (it carries the vehicle's drag)."""
-    sim = fr.Simulator(veh, model="ne", scheme="ode4", dt=dt)
+    from a failure on), one ``fr.Stepper`` (it carries the vehicle's drag; with a first-order
+    motor, the motors start at the trim speeds and the rotor-acceleration reaction is on, as on
+    MuJoCo's hinges)."""
+    sim = fr.Simulator(veh, model="ne", scheme="ode4", dt=dt, rotor_acceleration=not veh.motor.is_ideal)
     u_max = 2.0 * veh.hover_speed
     out = np.empty((steps + 1,) + q0.shape)
     out[0] = q0
-    plant = sim.stepper(q0)
+    plant = sim.stepper(q0, rotor_speeds0=None if veh.motor.is_ideal else np.tile(ctrl.u_trim, (q0.shape[0], 1)))
     for k in range(steps):
         u = np.clip(ctrl.u_trim - np.nan_to_num(plant.q - reference(ref, k, dt)) @ ctrl.K.T, 0.0, u_max)
         plant.step(u)
@@ -165,6 +173,12 @@ def main() -> None:
         "--max-offset", type=float, default=55.0, help="largest roll/pitch offset at the tilted trim, deg"
     )
     parser.add_argument("--mujoco-grid", type=int, default=15, help="grid of the MuJoCo sweep at the tilted trim")
+    parser.add_argument(
+        "--motor-ms",
+        type=float,
+        default=30.0,
+        help="first-order motor time constant of the tilted-trim sweeps on both plants, ms (0: ideal actuators)",
+    )
     args = parser.parse_args()
     veh = fr.Vehicle.preset("paper")
     dt = args.dt
@@ -232,10 +246,26 @@ def main() -> None:
             f"max |K - K_ne| / max |K_ne| = {diff:.1e}; slowest closed-loop |z|: designed {np.abs(g.eigenvalues).max():.5f}, "
             f"on N-E's linearization {on_true:.5f}"
         )
-    print("region of attraction about the tilted trim:")
-    sweep("N-E plant", fly_ne, fast, tilted, args.grid, args.max_offset, args.seconds, dt)
     if mujoco:
-        sweep("MuJoCo plant", fly_mujoco, fast, tilted, args.mujoco_grid, args.max_offset, args.seconds, dt)
+        # The trim start itself, with ideal actuators: on MuJoCo every new command is a rotor-speed
+        # step of its servo, whose reaction Jr du kicks the pitched frame about body z (issue 10).
+        one = q_trim[None, :12].copy()
+        for label, v in (
+            ("ideal actuators", fast),
+            ("rotor inertia / 100", fast.replace(rotor_inertia=fast.rotor_inertia / 100)),
+        ):
+            err = np.abs(
+                fly_mujoco(v, tilted["rel"], one, q_trim[:12], steps, dt)[0] - reference(q_trim[:12], steps, dt)
+            )
+            print(
+                f"  MuJoCo, LQR on rel, from the trim itself, {label}: after {args.seconds} s max |q - q_ref| = {err.max():.2e}"
+            )
+    flown = fast if args.motor_ms <= 0 else fast.replace(motor=fr.Motor(time_constant=args.motor_ms * 1e-3))
+    actuator = "ideal actuators" if args.motor_ms <= 0 else f"first-order motors of {args.motor_ms:g} ms on both plants"
+    print(f"region of attraction about the tilted trim ({actuator}; the LQRs as designed above):")
+    sweep("N-E plant", fly_ne, flown, tilted, args.grid, args.max_offset, args.seconds, dt)
+    if mujoco:
+        sweep("MuJoCo plant", fly_mujoco, flown, tilted, args.mujoco_grid, args.max_offset, args.seconds, dt)
 
 
 if __name__ == "__main__":
