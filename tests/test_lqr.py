@@ -101,3 +101,41 @@ def test_tilted_trim_el_design_differs_from_rel_by_the_predicted_torque_map() ->
     np.testing.assert_allclose(np.sort_complex(ctrl["el"].eigenvalues), eig_pred, rtol=1e-6)
     eig_rel = np.sort_complex(ctrl["rel"].eigenvalues)
     assert np.abs(eig_pred - eig_rel).max() > 1e-3 * np.abs(eig_rel).max()
+
+
+@pytest.mark.slow
+def test_mujoco_servo_kicks_the_tilted_trim_and_motors_hold_it() -> None:
+    """At the forward-flight trim (12 m/s against linear drag, pitched 27 deg) the LQR holds the
+    trim on MuJoCo with first-order motors (30 ms) and with a 100x smaller rotor inertia, but not
+    with ideal actuators: every new command is a speed step of MuJoCo's rotor servo whose reaction
+    Jr du kicks the pitched frame (README, "Jacobians, trim and LQR")."""
+    pytest.importorskip("mujoco")
+    from fastrotor.mujoco import MujocoPlant
+
+    veh = fr.Vehicle.preset("paper").replace(drag=fr.Drag(linear=(0.5, 0.5, 0.5)))
+    dt, steps = 0.01, 600
+    t = fr.trim(veh, velocity=(12.0, 0.0, 0.0), model="rel")
+    weights = np.array([4.0] * 3 + [2.0] * 3 + [1.0] * 3 + [0.2] * 3)
+    ctrl = fr.control.lqr(
+        fr.Simulator(veh, model="rel", scheme="ode4", dt=dt),
+        t.q,
+        t.rotor_speeds,
+        weights,
+        np.full(4, veh.hover_speed**-2.0),
+        dt=dt,
+    )
+
+    def drift(flown: fr.Vehicle) -> float:
+        plant = MujocoPlant(flown, dt=dt, substeps=4)
+        q = plant.reset(t.q, t.rotor_speeds)
+        for k in range(steps):
+            ref = t.q.copy()
+            ref[0:3] += t.q[6:9] * k * dt
+            q = plant.step(np.clip(ctrl.u_trim - (q - ref) @ ctrl.K.T, 0.0, 2.0 * veh.hover_speed))
+        ref = t.q.copy()
+        ref[0:3] += t.q[6:9] * steps * dt
+        return float(np.abs(q - ref).max())
+
+    assert drift(veh) > 0.5
+    assert drift(veh.replace(rotor_inertia=veh.rotor_inertia / 100)) < 1e-4
+    assert drift(veh.replace(motor=fr.Motor(time_constant=0.03))) < 1e-4
