@@ -165,7 +165,7 @@ def test_motor_time_constants_are_randomized_per_episode_reproducibly():
     obs2, _ = again.reset(seed=4)
     np.testing.assert_array_equal(obs, obs2)
     np.testing.assert_array_equal(again.engine.fleet.motor_time_constant, tau)
-    np.testing.assert_array_equal(again.step(a)[0], env.engine.observe()[0])
+    np.testing.assert_array_equal(again.step(a)[0], env.engine.observe())
 
 
 def test_randomizing_an_ideal_motor_is_refused():

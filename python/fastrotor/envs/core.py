@@ -53,7 +53,6 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..kinematics import rotation_matrix, w_matrix
 from ..simulator import Simulator, VehicleBatch
 from ..vehicle import Vehicle
 
@@ -67,8 +66,76 @@ _RATE_GAIN = 15.0
 _OBS_BOUND = 100.0
 
 
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+# An entry of a 3-vector (or 3x3 matrix) over the batch: an ndarray (B,), or the float 0.0 or
+# 1.0 (constant; not stored, so products and sums with it cost no NumPy pass).
+_Entry = Any
+
+
+def _scale(a: np.ndarray, x: _Entry) -> _Entry:
+    if isinstance(x, float):
+        return 0.0 if x == 0.0 else a if x == 1.0 else a * x
+    return a * x
+
+
+def _add(x: _Entry, y: _Entry) -> _Entry:
+    return y if isinstance(x, float) and x == 0.0 else x if isinstance(y, float) and y == 0.0 else x + y
+
+
+def _sub(x: _Entry, y: _Entry) -> _Entry:
+    return x if isinstance(y, float) and y == 0.0 else -y if isinstance(x, float) and x == 0.0 else x - y
+
+
+def _rotate(k: int, c: np.ndarray, s: np.ndarray, v: list[_Entry], transpose: bool = False) -> list[_Entry]:
+    """``R_k(t) v`` (``R_k(t)^T v`` with ``transpose``) over the batch, for the rotation by
+    ``t`` (cosines ``c``, sines ``s``) about coordinate axis ``k`` (the core's ``rotate``,
+    docs/design.md section 1)."""
+    i, j = (k + 1) % 3, (k + 2) % 3
+    out = list(v)
+    if transpose:
+        out[i] = _add(_scale(c, v[i]), _scale(s, v[j]))
+        out[j] = _sub(_scale(c, v[j]), _scale(s, v[i]))
+    else:
+        out[i] = _sub(_scale(c, v[i]), _scale(s, v[j]))
+        out[j] = _add(_scale(s, v[i]), _scale(c, v[j]))
+    return out
+
+
+def _attitude(sequence: str, cos: np.ndarray, sin: np.ndarray, eta_dot: np.ndarray, out: np.ndarray) -> None:
+    """``R(eta)`` row-major into ``out[:, 0:9]`` and ``omega = W(eta) eta_dot`` into
+    ``out[:, 9:12]`` (docs/design.md section 1) for the sequence ``"abc"``, from the cosines
+    and sines (3, B) of ``eta``: ``R = R_a(eta3) R_b(eta2) R_c(eta1)`` column by column, and
+    ``omega = e_c eta1_dot + R_c^T (e_b eta2_dot + R_b^T e_a eta3_dot)`` (paper eq. 9), one
+    NumPy pass per non-trivial product or sum over the batch."""
+    a, b, c = (_AXES[ch] for ch in sequence)
+    for k in range(3):
+        col: list[_Entry] = [0.0, 0.0, 0.0]
+        col[k] = 1.0
+        col = _rotate(c, cos[0], sin[0], col)
+        col = _rotate(b, cos[1], sin[1], col)
+        col = _rotate(a, cos[2], sin[2], col)
+        for row in range(3):
+            out[:, 3 * row + k] = col[row]
+    w: list[_Entry] = [0.0, 0.0, 0.0]
+    w[a] = eta_dot[:, 2]
+    w = _rotate(b, cos[1], sin[1], w, transpose=True)
+    w[b] = _add(w[b], eta_dot[:, 1])
+    w = _rotate(c, cos[0], sin[0], w, transpose=True)
+    w[c] = _add(w[c], eta_dot[:, 0])
+    for i in range(3):
+        out[:, 9 + i] = w[i]
+
+
 class _Engine:
-    """The batch of vehicles and its task; no autoreset (the vector env adds it)."""
+    """The batch of vehicles and its task; no autoreset (the vector env adds it).
+
+    Every per-step array lives in a buffer made here, written in place (``out=``) by one
+    NumPy pass per quantity over all environments: the float64 observation ``obs64`` (B,
+    obs_size) holds the parts the reward and the checks read (``e_p``, ``e_v``, ``R``,
+    ``omega``: views into it), so an observation is computed once; only the arrays handed to
+    the caller (observation, reward, flags) are new each step, as a caller may keep them.
+    """
 
     def __init__(
         self,
@@ -122,62 +189,93 @@ class _Engine:
         self.n_rotors = self.base.n_rotors
         self.action_size = self.n_rotors if action_mode == "rotor_speeds" else 4
         self.obs_size = 18 + self.action_size + (self.n_rotors if self.motor else 0)
-        b = self.num_envs
+        b, n, na = self.num_envs, self.n_rotors, self.action_size
         self.fleet = VehicleBatch.around(self.base, b)
         self.a0 = self.base.allocation_matrix
-        self.q = np.zeros((b, 12))
-        self.last_action = np.zeros((b, self.action_size))
+        self.hover = np.empty(b)
+        self.weight = np.empty(b)
+        self.inertia = np.empty((b, 3, 3))
+        self.alloc_pinv = np.empty((b, n, 4))
+        self._derive(np.arange(b))
+        # -- state and per-step buffers (module docs of the class) --
+        self.q = np.zeros((b, 12))  # the stepper's canonical q, written by each step
         self.steps = np.zeros(b, dtype=np.int64)
         self.phase = np.zeros(b)
-        self._derive()
-        self.rotor_speeds = np.repeat(self.hover[:, None], self.n_rotors, axis=1)
+        self.last_action = np.zeros((b, na))
+        self._action = np.zeros((b, na))  # the clipped action being applied (swapped in)
+        self.rotor_speeds = np.repeat(self.hover[:, None], n, axis=1)
+        self._speeds = np.empty((b, n))
+        self._q0 = np.zeros((b, 12))  # reset rows (the stepper ignores the unmasked ones)
+        self._u0 = self.rotor_speeds.copy()
+        self._cos, self._sin = np.empty((3, b)), np.empty((3, b))
+        self._time = np.empty(b)
+        self._ref = np.empty((b, 6))  # p_ref, p_dot_ref
+        if task == "hover":
+            self._ref[:] = (0.0, 0.0, 2.0, 0.0, 0.0, 0.0)
+        self.obs64 = np.zeros((b, self.obs_size))
+        self.e_p, self.e_v = self.obs64[:, 0:3], self.obs64[:, 3:6]
+        self.r, self.omega = self.obs64[:, 6:15], self.obs64[:, 15:18]
+        # The squared observation and the matrix summing its groups: |e_p|^2, |e_v|^2,
+        # |omega|^2, |a|^2 (one matrix product), and the reward's weights of their roots.
+        self._squares = np.empty((b, 18 + na))
+        self._groups = np.zeros((18 + na, 4))
+        for g, cols in enumerate((range(0, 3), range(3, 6), range(15, 18), range(18, 18 + na))):
+            self._groups[list(cols), g] = 1.0
+        self._sums = np.empty((b, 4))
+        self._weights = np.array([1.0, 0.1, 0.05, 0.01])
+        self._abs = np.empty((b, 3))
+        self._finite = True  # whether the last observed q was finite (no stopped trajectory)
         self.stepper = self.sim.stepper(
             self.q,
             rotor_speeds0=self.rotor_speeds if self.motor else None,
             vehicles=self.fleet if self.randomize else None,
         )
 
-    def _derive(self) -> None:
-        """Per-environment hover speed, weight, inertia and allocation pseudo-inverse."""
+    def _derive(self, rows: np.ndarray) -> None:
+        """Hover speed, weight, inertia and allocation pseudo-inverse of the environments
+        ``rows`` (indices) from ``self.fleet``."""
         f = self.fleet
-        self.hover = np.sqrt(f.mass * f.gravity / (self.n_rotors * f.k_thrust))
-        self.weight = f.mass * f.gravity
-        self.inertia = np.asarray(f.inertia, dtype=float)
+        k_thrust = f.k_thrust[rows]
+        self.hover[rows] = np.sqrt(f.mass[rows] * f.gravity[rows] / (self.n_rotors * k_thrust))
+        self.weight[rows] = f.mass[rows] * f.gravity[rows]
+        self.inertia[rows] = np.asarray(f.inertia, dtype=float)[rows]
         k0, b0 = self.base.k_thrust, self.base.k_drag
-        a = np.broadcast_to(self.a0, (self.num_envs,) + self.a0.shape).copy()
-        a[:, :3] *= (f.k_thrust / k0)[:, None, None]
+        a = np.broadcast_to(self.a0, (rows.size,) + self.a0.shape).copy()
+        a[:, :3] *= (k_thrust / k0)[:, None, None]
         if b0 > 0:
-            a[:, 3] *= (f.k_drag / b0)[:, None]
-        self.alloc_pinv = np.linalg.pinv(a)
+            a[:, 3] *= (f.k_drag[rows] / b0)[:, None]
+        self.alloc_pinv[rows] = np.linalg.pinv(a)
 
     # -- the task -------------------------------------------------------------------------------
 
-    def reference(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``p_ref`` and ``p_dot_ref`` (B, 3) at times ``t`` (B,)."""
+    def reference(self, t: np.ndarray, rows: Any = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """``p_ref`` and ``p_dot_ref`` (len(t), 3) at times ``t`` of the environments ``rows``."""
         if self.task == "hover":
             p = np.zeros((t.size, 3))
             p[:, 2] = 2.0
             return p, np.zeros((t.size, 3))
         w, r = 0.5, 1.5
-        ang = w * t + self.phase
+        ang = w * t + self.phase[rows]
         p = np.stack([r * np.cos(ang), r * np.sin(ang), 2.0 + 0.1 * t], axis=1)
         v = np.stack([-r * w * np.sin(ang), r * w * np.cos(ang), np.full_like(t, 0.1)], axis=1)
         return p, v
 
     def reset(self, mask: np.ndarray, rng: np.random.Generator) -> None:
-        """New episodes for the environments in ``mask``."""
-        n = int(mask.sum())
+        """New episodes for the environments in ``mask``; only their rows are touched (the
+        generator's draws, in this order: helix phases, positions, angles, velocities, rates,
+        then each randomized field)."""
+        rows = np.flatnonzero(mask)
+        n = rows.size
         if n == 0:
             return
         if self.task == "track":
-            self.phase[mask] = rng.uniform(-np.pi, np.pi, n)
-        p_ref, v_ref = self.reference(np.zeros(self.num_envs))
-        q0 = self.q.copy()
-        q0[mask, 0:3] = p_ref[mask] + rng.uniform(-0.5, 0.5, (n, 3))
-        q0[mask, 3:6] = rng.uniform(-0.3, 0.3, (n, 3))
-        q0[mask, 6:9] = v_ref[mask] + rng.uniform(-0.5, 0.5, (n, 3))
-        q0[mask, 9:12] = rng.uniform(-0.5, 0.5, (n, 3))
-        q0[~mask] = 0.0  # ignored by the stepper
+            self.phase[rows] = rng.uniform(-np.pi, np.pi, n)
+        p_ref, v_ref = self.reference(np.zeros(n), rows)
+        q0 = self._q0
+        q0[rows, 0:3] = p_ref + rng.uniform(-0.5, 0.5, (n, 3))
+        q0[rows, 3:6] = rng.uniform(-0.3, 0.3, (n, 3))
+        q0[rows, 6:9] = v_ref + rng.uniform(-0.5, 0.5, (n, 3))
+        q0[rows, 9:12] = rng.uniform(-0.5, 0.5, (n, 3))
         vehicles = None
         if self.randomize:
             fields = {
@@ -194,80 +292,108 @@ class _Engine:
                 value = base.motor.time_constant if field == "motor_time_constant" else getattr(base, field)
                 nominal = np.asarray(value, dtype=float)
                 if field == "inertia":
-                    fields[field][mask] = nominal[None] * scale[:, None, None]
+                    fields[field][rows] = nominal[None] * scale[:, None, None]
                 else:
-                    fields[field][mask] = nominal * scale
+                    fields[field][rows] = nominal * scale
             self.fleet = VehicleBatch.around(base, self.num_envs, **fields)
-            self._derive()
+            self._derive(rows)
             vehicles = self.fleet
         u0 = None
         if self.motor:
             # Each episode starts with the motors at the (per-environment) hover speed.
-            self.rotor_speeds[mask] = self.hover[mask, None]
-            u0 = np.repeat(self.hover[:, None], self.n_rotors, axis=1)
+            self.rotor_speeds[rows] = self.hover[rows, None]
+            self._u0[rows] = self.hover[rows, None]
+            u0 = self._u0
         self.stepper.reset(mask, q0, rotor_speeds0=u0, vehicles=vehicles)
-        self.q[mask] = q0[mask]
-        self.steps[mask] = 0
-        self.last_action[mask] = 0.0
+        self.q[rows] = q0[rows]
+        self.steps[rows] = 0
+        self.last_action[rows] = 0.0
 
     def speeds(self, a: np.ndarray) -> np.ndarray:
-        """Rotor speeds (B, n) of actions ``a`` (B, A) in [-1, 1]."""
+        """Rotor speeds (B, n) of actions ``a`` (B, A) in [-1, 1] (into a buffer). The rate
+        controller reads the body rates of the last observation (:meth:`observe`, of the
+        current ``q``)."""
+        u = self._speeds
         if self.action_mode == "rotor_speeds":
-            return self.hover[:, None] * (1.0 + _SPEED_SPAN * a)
-        eta, eta_dot = self.q[:, 3:6], self.q[:, 9:12]
-        omega = np.einsum("bij,bj->bi", w_matrix(eta, self.sequence), eta_dot)
-        omega = np.nan_to_num(omega)
+            np.multiply(a, _SPEED_SPAN, out=u)
+            u += 1.0
+            u *= self.hover[:, None]
+            return u
+        omega = self.omega
         j_omega = np.einsum("bij,bj->bi", self.inertia, omega)
         moment = np.einsum("bij,bj->bi", self.inertia, _RATE_GAIN * (_MAX_RATE * a[:, 1:4] - omega))
         moment += np.cross(omega, j_omega)
         wrench = np.concatenate([(self.weight * (1.0 + a[:, 0]))[:, None], moment], axis=1)
         squared = np.einsum("bij,bj->bi", self.alloc_pinv, wrench)
-        return np.sqrt(np.clip(squared, 0.0, (2.0 * self.hover[:, None]) ** 2))
+        np.clip(squared, 0.0, (2.0 * self.hover[:, None]) ** 2, out=squared)
+        return np.sqrt(squared, out=u)
 
     def advance(self, actions: Any) -> None:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, self.action_size):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_size}), got shape {a.shape}")
-        if not np.isfinite(a).all():
+        # One reduction; a sum that overflows from finite entries falls back to the exact check.
+        if not np.isfinite(np.add.reduce(a, axis=None)) and not np.isfinite(a).all():
             raise ValueError("actions must be finite")
-        a = np.clip(a, -1.0, 1.0)
-        self.stepper.step(np.ascontiguousarray(self.speeds(a)), self.control_every, self.q)
+        np.clip(a, -1.0, 1.0, out=self._action)
+        self.stepper.step(self.speeds(self._action), self.control_every, self.q)
         if self.motor:
             self.stepper.read_rotor_speeds(self.rotor_speeds)
         self.steps += 1
-        self.last_action[:] = a
+        self.last_action, self._action = self._action, self.last_action
 
-    def observe(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Observations (B, obs_size) float32 and the parts the reward and checks use."""
-        t = self.steps * (self.control_every * self.sim.dt)
-        p_ref, v_ref = self.reference(t.astype(float))
-        q = np.nan_to_num(self.q)
-        e_p, e_v = q[:, 0:3] - p_ref, q[:, 6:9] - v_ref
-        r = rotation_matrix(q[:, 3:6], self.sequence)
-        omega = np.einsum("bij,bj->bi", w_matrix(q[:, 3:6], self.sequence), q[:, 9:12])
-        parts = [e_p, e_v, r.reshape(-1, 9), omega, self.last_action]
+    def observe(self) -> np.ndarray:
+        """Observations (B, obs_size) float32 (a new array); ``obs64`` (the unclipped float64
+        values) and its views ``e_p``, ``e_v``, ``r``, ``omega`` hold the parts."""
+        q, o = self.q, self.obs64
+        # One reduction decides whether any entry is non-finite (a stopped trajectory reads
+        # NaN); only then is q cleaned (in place: the next step overwrites it).
+        self._finite = bool(np.isfinite(np.add.reduce(q, axis=None)))
+        if not self._finite:
+            np.nan_to_num(q, copy=False)
+        if self.task == "track":
+            np.multiply(self.steps, self.control_every * self.sim.dt, out=self._time)
+            p, v = self.reference(self._time)
+            self._ref[:, 0:3], self._ref[:, 3:6] = p, v
+        np.subtract(q[:, 0:3], self._ref[:, 0:3], out=self.e_p)
+        np.subtract(q[:, 6:9], self._ref[:, 3:6], out=self.e_v)
+        eta = q[:, 3:6].T
+        np.cos(eta, out=self._cos)
+        np.sin(eta, out=self._sin)
+        _attitude(self.sequence, self._cos, self._sin, q[:, 9:12], o[:, 6:18])
+        na = self.action_size
+        o[:, 18 : 18 + na] = self.last_action
         if self.motor:
-            parts.append(np.nan_to_num(self.rotor_speeds / self.hover[:, None] - 1.0))
-        obs = np.concatenate(parts, axis=1)
-        obs = np.clip(obs, -_OBS_BOUND, _OBS_BOUND).astype(np.float32)
-        return obs, {"e_p": e_p, "e_v": e_v, "r": r, "omega": omega, "z": q[:, 2]}
+            m = o[:, 18 + na :]
+            np.divide(self.rotor_speeds, self.hover[:, None], out=m)
+            m -= 1.0
+            np.nan_to_num(m, copy=False)
+        return np.clip(o, -_OBS_BOUND, _OBS_BOUND, out=np.empty(o.shape, np.float32))
 
-    def outcome(self, parts: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Rewards (B,) float64, terminations and truncations (B,) bool."""
-        cost = (
-            np.linalg.norm(parts["e_p"], axis=1)
-            + 0.1 * np.linalg.norm(parts["e_v"], axis=1)
-            + 0.05 * np.linalg.norm(parts["omega"], axis=1)
-            + 0.01 * np.sum(self.last_action**2, axis=1)
-        )
-        reward = np.exp(-cost)
-        stopped = self.stepper.status != 0
-        crashed = parts["z"] < 0.0
-        outside = np.abs(parts["e_p"]).max(axis=1) > self.box
-        tilted = parts["r"][:, 2, 2] < self.cos_tilt
-        terminated = stopped | crashed | outside | tilted | ~np.isfinite(reward)
-        reward = np.where(np.isfinite(reward), reward, 0.0)
-        truncated = (self.steps >= self.max_episode_steps) & ~terminated
+    def outcome(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rewards (B,) float64, terminations and truncations (B,) bool (new arrays) of the
+        last :meth:`observe`: ``exp(-(|e_p| + 0.1 |e_v| + 0.05 |omega| + 0.01 |a|^2))``."""
+        o, sq, sums, absolute = self.obs64, self._squares, self._sums, self._abs
+        head = o[:, : sq.shape[1]]
+        np.multiply(head, head, out=sq)
+        np.matmul(sq, self._groups, out=sums)
+        np.sqrt(sums[:, :3], out=sums[:, :3])
+        cost = np.matmul(sums, self._weights)
+        reward = np.exp(np.negative(cost, out=cost), out=cost)
+        terminated = np.less(self.q[:, 2], 0.0)  # crashed
+        np.abs(self.e_p, out=absolute)
+        largest = np.maximum(absolute[:, 0], absolute[:, 1])
+        np.maximum(largest, absolute[:, 2], out=largest)
+        terminated |= largest > self.box  # outside
+        terminated |= self.r[:, 8] < self.cos_tilt  # tilted: R_33 = cos(body z, world z)
+        bad = ~np.isfinite(reward)
+        if bad.any():
+            terminated |= bad
+            reward[bad] = 0.0
+        if not self._finite:
+            terminated |= self.stepper.status != 0  # stopped (its row read NaN)
+        truncated = self.steps >= self.max_episode_steps
+        truncated &= ~terminated
         return reward, terminated, truncated
 
 
@@ -330,18 +456,20 @@ class _QuadVectorEnv(VectorEnv):
             self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
         self.engine.reset(np.ones(self.num_envs, dtype=bool), self.np_random)
         self._autoreset[:] = False
-        obs, _ = self.engine.observe()
+        obs = self.engine.observe()
         return obs, {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         e = self.engine
         e.advance(actions)
-        done = self._autoreset.copy()
-        if done.any():
+        done = self._autoreset  # replaced below, never written in place
+        resetting = bool(done.any())
+        if resetting:
             e.reset(done, self.np_random)
-        obs, parts = e.observe()
-        reward, terminated, truncated = e.outcome(parts)
-        reward[done], terminated[done], truncated[done] = 0.0, False, False
+        obs = e.observe()
+        reward, terminated, truncated = e.outcome()
+        if resetting:
+            reward[done], terminated[done], truncated[done] = 0.0, False, False
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, {}
 
@@ -389,13 +517,13 @@ class _QuadEnv(gymnasium.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.engine.reset(np.ones(1, dtype=bool), self.np_random)
-        obs, _ = self.engine.observe()
+        obs = self.engine.observe()
         return obs[0], {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         self.engine.advance(np.asarray(action, dtype=np.float64).reshape(1, -1))
-        obs, parts = self.engine.observe()
-        reward, terminated, truncated = self.engine.outcome(parts)
+        obs = self.engine.observe()
+        reward, terminated, truncated = self.engine.outcome()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), {}
 
 
