@@ -171,3 +171,109 @@ def test_motor_time_constants_are_randomized_per_episode_reproducibly():
 def test_randomizing_an_ideal_motor_is_refused():
     with pytest.raises(ValueError, match="motor_time_constant"):
         envs.HoverVectorEnv(2, randomize={"motor_time_constant": 0.1})
+
+
+# -- the buffered step: each part against its documented formula -----------------------------
+
+
+def _documented(env, actions):
+    """Observation, reward and termination of the module docs, from the stepper's q."""
+    e = env.engine
+    q = np.nan_to_num(e.stepper.q)
+    t = e.steps * (e.control_every * e.sim.dt)
+    p_ref, v_ref = e.reference(t.astype(float))
+    e_p, e_v = q[:, 0:3] - p_ref, q[:, 6:9] - v_ref
+    r = fr.kinematics.rotation_matrix(q[:, 3:6], e.sequence)
+    omega = np.einsum("bij,bj->bi", fr.kinematics.w_matrix(q[:, 3:6], e.sequence), q[:, 9:12])
+    a = np.clip(actions, -1, 1)
+    obs = np.concatenate([e_p, e_v, r.reshape(-1, 9), omega, a], axis=1)
+    cost = (
+        np.linalg.norm(e_p, axis=1)
+        + 0.1 * np.linalg.norm(e_v, axis=1)
+        + 0.05 * np.linalg.norm(omega, axis=1)
+        + 0.01 * np.sum(a**2, axis=1)
+    )
+    terminated = (e.stepper.status != 0) | (q[:, 2] < 0) | (np.abs(e_p).max(axis=1) > e.box) | (r[:, 2, 2] < e.cos_tilt)
+    return np.clip(obs, -100, 100).astype(np.float32), np.exp(-cost), terminated
+
+
+@pytest.mark.parametrize("cls", [envs.HoverVectorEnv, envs.TrackVectorEnv])
+@pytest.mark.parametrize("action_mode", ["rotor_speeds", "ctbr"])
+def test_each_step_matches_the_documented_observation_reward_and_termination(cls, action_mode):
+    env = cls(32, action_mode=action_mode, max_episode_steps=25)
+    env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    seen_end = seen_reset = 0
+    previous_end = np.zeros(32, dtype=bool)
+    for _ in range(60):
+        a = rng.uniform(-1.5, 1.5, env.action_space.shape).astype(np.float32)
+        obs, reward, terminated, truncated, _ = env.step(a)
+        obs_doc, reward_doc, terminated_doc = _documented(env, a.astype(float))
+        a_obs = np.where(previous_end[:, None], 0.0, np.clip(a, -1, 1))  # reset rows: no action
+        obs_doc[:, 18:22] = a_obs
+        live = ~previous_end
+        np.testing.assert_allclose(obs, obs_doc, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(reward[live], reward_doc[live], rtol=1e-12)
+        np.testing.assert_array_equal(terminated[live], terminated_doc[live])
+        np.testing.assert_array_equal(truncated[live], (env.engine.steps >= 25)[live] & ~terminated[live])
+        assert (reward[previous_end] == 0).all() and not (terminated | truncated)[previous_end].any()
+        seen_end += int((terminated | truncated).sum())
+        seen_reset += int(previous_end.sum())
+        previous_end = terminated | truncated
+    assert seen_end > 0 and seen_reset > 0  # the checks covered ends and autoresets
+
+
+@pytest.mark.parametrize("sequence", fr.kinematics.SEQUENCES)
+def test_the_observed_attitude_is_r_and_w_of_every_sequence(sequence):
+    from fastrotor.envs.core import _attitude
+
+    rng = np.random.default_rng(0)
+    eta, eta_dot = rng.uniform(-3, 3, (50, 3)), rng.uniform(-2, 2, (50, 3))
+    out = np.empty((50, 12))
+    _attitude(sequence, np.cos(eta.T), np.sin(eta.T), eta_dot, out)
+    r = fr.kinematics.rotation_matrix(eta, sequence).reshape(-1, 9)
+    omega = np.einsum("bij,bj->bi", fr.kinematics.w_matrix(eta, sequence), eta_dot)
+    np.testing.assert_allclose(out[:, :9], r, atol=1e-14)
+    np.testing.assert_allclose(out[:, 9:], omega, atol=1e-14)
+
+
+def test_a_stopped_trajectory_terminates_with_a_finite_observation():
+    # "ne" stops at the Euler singularity: push env 1 through pitch = 90 deg in one step.
+    env = envs.HoverVectorEnv(3, model="ne", max_tilt=3.1)
+    env.reset(seed=0)
+    q0 = np.zeros((3, 12))
+    q0[:, 2] = 2.0
+    q0[1, 4], q0[1, 10] = np.pi / 2 - 1e-3, 5.0
+    env.engine.stepper.reset(np.array([False, True, False]), q0)
+    obs, reward, terminated, truncated, _ = env.step(np.zeros((3, 4), dtype=np.float32))
+    assert env.engine.stepper.status[1] == fr.Stepper.SINGULAR
+    assert np.isfinite(obs).all() and np.isfinite(reward).all()
+    np.testing.assert_array_equal(terminated, [False, True, False])
+    obs, reward, terminated, _, _ = env.step(np.zeros((3, 4), dtype=np.float32))  # autoreset
+    assert reward[1] == 0 and not terminated[1] and env.engine.stepper.status[1] == fr.Stepper.OK
+
+
+def test_an_autoreset_redraws_only_the_reset_vehicles():
+    env = envs.HoverVectorEnv(8, randomize={"mass": 0.2, "k_thrust": 0.2}, max_episode_steps=1000)
+    env.reset(seed=3)
+    e = env.engine
+    a = np.zeros((8, 4), dtype=np.float32)
+    a[2] = -1.0  # env 2 falls and is reset; the others hover
+    for _ in range(300):
+        mass, hover, pinv = e.fleet.mass.copy(), e.hover.copy(), e.alloc_pinv.copy()
+        _, _, terminated, _, _ = env.step(a)
+        if terminated[2]:
+            break
+    assert terminated[2]
+    env.step(a)  # the autoreset of env 2
+    keep = np.arange(8) != 2
+    np.testing.assert_array_equal(e.fleet.mass[keep], mass[keep])
+    np.testing.assert_array_equal(e.hover[keep], hover[keep])
+    np.testing.assert_array_equal(e.alloc_pinv[keep], pinv[keep])
+    assert e.fleet.mass[2] != mass[2]
+    # The derived rows are those of the redrawn vehicle.
+    k0 = fr.Vehicle.preset("paper").k_thrust
+    np.testing.assert_allclose(e.hover**2 * 4 * e.fleet.k_thrust, e.fleet.mass * 9.81)
+    alloc = e.a0.copy()
+    alloc[:3] *= e.fleet.k_thrust[2] / k0
+    np.testing.assert_allclose(e.alloc_pinv[2], np.linalg.pinv(alloc), rtol=1e-12)
