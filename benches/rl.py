@@ -1,6 +1,6 @@
 """Environment steps per second with random actions (issue 12's RL benchmark; not a test).
 
-    python benches/rl.py [--quick] [--json benches/rl.json]
+    python benches/rl.py [--quick] [--parts] [--json benches/rl.json]
 
 fastrotor: ``fastrotor.envs.HoverVectorEnv`` (``ne-quat``, ``ode3``, dt = 10 ms, rotor-speed
 actions) at B in {1, 64, 1024, 8192}, every vehicle in one Rust call per step; env steps/s is
@@ -12,7 +12,9 @@ through gymnasium's ``JaxToNumpy`` wrapper so that both take and return NumPy ar
 NumPy policy would; its step is compiled before timing and each timed step waits for the
 result) at every B; a peer that does not import is skipped with a message saying why. The
 table prints fastrotor's rate over each peer's at each B (issue 12's goal at B = 1024: at least
-10x crazyflow, 100x gym-pybullet-drones).
+10x crazyflow, 100x gym-pybullet-drones). ``--parts`` also prints where an env step's time
+goes at B = 1024 (wall time per step: the stepper's Rust call, the action mapping, the autoreset,
+the observation, reward and termination, the rest of ``step``).
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ def fastrotor_rate(batch: int, steps: int, repeats: int) -> float:
     env = HoverVectorEnv(batch)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (steps,) + env.action_space.shape).astype(np.float32)
+    actions = rng.uniform(-1, 1, (steps, batch, env.engine.action_size)).astype(np.float32)
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -58,6 +60,50 @@ def fastrotor_rate(batch: int, steps: int, repeats: int) -> float:
             env.step(actions[k])
         best = min(best, time.perf_counter() - t0)
     return batch * steps / best
+
+
+def fastrotor_parts(batch: int, steps: int) -> dict[str, float]:
+    """Wall time (us) per env step of each part of ``HoverVectorEnv.step`` (the same calls in
+    the same order as ``step``, each timed)."""
+    from fastrotor.envs import HoverVectorEnv
+
+    env = HoverVectorEnv(batch)
+    env.reset(seed=0)
+    e = env.engine
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (steps, batch, env.engine.action_size)).astype(np.float32)
+    part = dict.fromkeys(("stepper", "actions", "autoreset", "observe", "outcome", "rest"), 0.0)
+    stepper_step = e.stepper.step
+
+    def timed(*args: Any) -> None:
+        t0 = time.perf_counter()
+        stepper_step(*args)
+        part["stepper"] += time.perf_counter() - t0
+
+    e.stepper.step = timed  # type: ignore[method-assign,assignment]
+    clock = time.perf_counter
+    for k in range(steps):
+        t0 = clock()
+        e.advance(actions[k])
+        t1 = clock()
+        done = env._autoreset
+        if done.any():
+            e.reset(done, env.np_random)
+        t2 = clock()
+        e.observe()
+        t3 = clock()
+        reward, terminated, truncated = e.outcome()
+        t4 = clock()
+        reward[done], terminated[done], truncated[done] = 0.0, False, False
+        env._autoreset = terminated | truncated
+        t5 = clock()
+        part["actions"] += t1 - t0
+        part["autoreset"] += t2 - t1
+        part["observe"] += t3 - t2
+        part["outcome"] += t4 - t3
+        part["rest"] += t5 - t4
+    part["actions"] -= part["stepper"]
+    return {name: 1e6 * total / steps for name, total in part.items()}
 
 
 def pybullet_drones_rate(steps: int) -> float:
@@ -87,7 +133,7 @@ def crazyflow_rate(batch: int, steps: int, repeats: int) -> float:
     env = JaxToNumpy(env)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    shape = env.action_space.shape
+    shape = tuple(env.action_space.shape or ())
     actions = rng.uniform(-1, 1, (steps,) + shape).astype(np.float32)
     for k in range(3):
         env.step(actions[k])  # compile
@@ -105,6 +151,7 @@ def crazyflow_rate(batch: int, steps: int, repeats: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--parts", action="store_true", help="where an env step's time goes at B = 1024")
     ap.add_argument("--json")
     args = ap.parse_args()
     repeats = 2 if args.quick else 5
@@ -117,6 +164,11 @@ def main() -> None:
         rate = fastrotor_rate(batch, steps, repeats)
         report["fastrotor"][batch] = rate
         print(f"  B = {batch:5d}: {rate:12.4g} env steps/s")
+    if args.parts:
+        parts = fastrotor_parts(1024, 100 if args.quick else 400)
+        report["fastrotor_parts_us"] = parts
+        print("\n  B = 1024, us per env step: " + ", ".join(f"{k} {v:.0f}" for k, v in parts.items()))
+        print(f"  (total {sum(parts.values()):.0f} us)")
     print("\npeers (env steps/s; fastrotor's rate over the peer's in brackets):")
     peers: dict[str, Callable[[int], float]] = {
         "gym-pybullet-drones HoverAviary": lambda batch: pybullet_drones_rate(500),
