@@ -32,9 +32,10 @@
 //! ([`crate::control::euler_angles`]). Within [`SINGULAR_BAND`] rad of the singularity only one
 //! combination of `eta1` and `eta3` is defined by `R`: there `eta1` keeps the previous sample's
 //! value and `eta3` takes the rest, `R_a(eta3) = R R_c(eta1)^T R_b(eta2)^T`. The rates are
-//! `p_dot = R v` and `eta_dot = W(eta)^-1 omega`, which grow like `1 / distance` near the
-//! singularity (the Euler-angle rates really do); where `W` is not invertible in floating point
-//! (a sample exactly on the singularity) `eta_dot` is the minimum-norm solution of
+//! `p_dot = R v` and `eta_dot = W(eta)^-1 omega` (in closed form,
+//! [`crate::EulerSequence::eta_dot_trig`]), which grow like `1 / distance` near the singularity
+//! (the Euler-angle rates really do); where `W` is not invertible in floating point (a sample
+//! exactly on the singularity, `det W = 0`) `eta_dot` is the minimum-norm solution of
 //! `W eta_dot = omega` (pseudo-inverse). The native state, which the integrator uses, is not
 //! affected by any of this.
 
