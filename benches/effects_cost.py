@@ -1,11 +1,13 @@
 """Issue 10's cost goal: a compute-bound step with every effect of docs/design.md section 7 on,
 against the ideal step, on the fast kernels, side by side in one process (a benchmark, not a test).
 
-    python benches/effects_cost.py [--batch 1024] [--steps 200] [--repeats 7]
+    python benches/effects_cost.py [--batch 1024] [--steps 200] [--repeats 7] [--clock cpu]
 
 Each model: ``record="final"``, ``ode4``, dt = 10 ms, the paper's sinusoidal inputs; effects =
 a 30 ms first-order motor, linear, parasitic and rotor drag, and a sinusoidal wind. Goal: at most
-1.3x the ideal step. Best of ``--repeats``; prints the load average before and after.
+1.3x the ideal step. Best of ``--repeats``, by wall clock or (``--clock cpu``) by this process's
+CPU time on one thread, which a machine shared with other jobs disturbs less; prints the load
+average before and after.
 """
 
 from __future__ import annotations
@@ -20,13 +22,13 @@ import numpy as np
 import fastrotor as fr
 
 
-def best(f: Callable[[], object], repeats: int) -> float:
+def best(f: Callable[[], object], repeats: int, clock: Callable[[], float]) -> float:
     f()
     times = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = clock()
         f()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return min(times)
 
 
@@ -35,7 +37,10 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="wall clock, or process CPU time on one thread")
     args = ap.parse_args()
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
+    threads = 1 if args.clock == "cpu" else None
     base = fr.Vehicle.preset("paper")
     fx = base.replace(
         motor=fr.Motor(time_constant=0.03, speed_min=0.0, speed_max=900.0),
@@ -45,12 +50,12 @@ def main() -> None:
     q0[:, 3:6] = np.random.default_rng(0).normal(0.0, 0.1, (args.batch, 3))
     u = fr.Sinusoid.paper()
     wind = fr.Sinusoid(offset=[1.0, 0.5, 0.0], amplitude=[0.5, 0.5, 0.1], omega=[1.0, 1.3, 0.7], phase=[0, 0, 0])
-    print(f"load {os.getloadavg()}, B = {args.batch}, N = {args.steps}, ode4, record final")
+    print(f"load {os.getloadavg()}, B = {args.batch}, N = {args.steps}, ode4, record final, clock {args.clock}")
     for m in fr.MODELS + ("ne-quat",):
         ideal = fr.Simulator(base, model=m, scheme="ode4", dt=0.01, record="final")
         eff = fr.Simulator(fx, model=m, scheme="ode4", dt=0.01, record="final")
-        t0 = best(lambda s=ideal: s.rollout(q0, u, steps=args.steps), args.repeats)
-        t1 = best(lambda s=eff: s.rollout(q0, u, steps=args.steps, wind=wind), args.repeats)
+        t0 = best(lambda s=ideal: s.rollout(q0, u, steps=args.steps, threads=threads), args.repeats, clock)
+        t1 = best(lambda s=eff: s.rollout(q0, u, steps=args.steps, wind=wind, threads=threads), args.repeats, clock)
         print(f"{m:8s} ideal {t0 * 1e3:8.2f} ms  effects {t1 * 1e3:8.2f} ms  effects / ideal {t1 / t0:.2f}x")
     print(f"load {os.getloadavg()}")
 

@@ -1643,7 +1643,7 @@ impl Run<'_> {
                 if self.cancel.polled_at(k) {
                     return Err(Error::Cancelled);
                 }
-                z = quat_effects_step(model, self.mixer, tab, input, motion, k, self.dt, &z);
+                z = effects_step(model, self.mixer, tab, input, motion, k, self.dt, &z);
                 let step = k + 1;
                 check_finite(z.as_slice(), self.trajectory, step, self.dt)?;
                 let x: crate::models::QuatState = z.fixed_rows::<13>(0).into_owned();
@@ -1710,12 +1710,63 @@ impl Run<'_> {
     }
 }
 
-/// One step of [`Run::integrate_effects`] (and of the stepper's reference path with the
-/// effects, `stepper.rs`): the state `z = [x, u]` (native state, then the `motion.u0.len()`
-/// motor speeds) at step `k` advanced by the tableau under `input`.
+/// A model whose native state has `N` components (12, or [`NewtonEulerQuat`]'s 13), as
+/// [`effects_step`] integrates it together with the motor speeds.
+pub(crate) trait NativeModel<const N: usize> {
+    /// Whether the drive carries the rotor accelerations (`ModelOptions::rotor_acceleration`).
+    fn with_rate(&self) -> bool;
+    /// The native time derivative at `x` under `drive`.
+    fn native_derivative(&self, x: &SVector<f64, N>, drive: &Drive) -> SVector<f64, N>;
+    /// Restores the native state's invariant after a step (the quaternion's unit norm).
+    #[inline(always)]
+    fn after_step(&self, _x: &mut [f64]) {}
+}
+
+impl<M: Model> NativeModel<12> for M {
+    #[inline(always)]
+    fn with_rate(&self) -> bool {
+        self.options().rotor_acceleration
+    }
+
+    #[inline(always)]
+    fn native_derivative(&self, x: &State, drive: &Drive) -> State {
+        self.derivative(x, drive)
+    }
+}
+
+impl NativeModel<13> for NewtonEulerQuat {
+    #[inline(always)]
+    fn with_rate(&self) -> bool {
+        self.options.rotor_acceleration
+    }
+
+    #[inline(always)]
+    fn native_derivative(
+        &self,
+        x: &crate::models::QuatState,
+        drive: &Drive,
+    ) -> crate::models::QuatState {
+        self.derivative(x, drive)
+    }
+
+    /// The quaternion (rows `3..7`) renormalized, as [`NewtonEulerQuat::step`].
+    #[inline(always)]
+    fn after_step(&self, x: &mut [f64]) {
+        let mut quat = nalgebra::Vector4::from_column_slice(&x[3..7]);
+        let norm = quat.norm();
+        quat.unscale_mut(norm);
+        x[3..7].copy_from_slice(quat.as_slice());
+    }
+}
+
+/// One step of [`Run::integrate_effects`] and [`Run::integrate_quat_effects`] (and of the
+/// stepper's reference path with the effects, `stepper.rs`): the state `z = [x, u]` (the
+/// model's `N` native components, then the `motion.u0.len()` motor speeds; `Z` = [`Augmented`]'s
+/// or [`QuatAugmented`]'s length) at step `k` advanced by the tableau under `input`, then the
+/// model's [`NativeModel::after_step`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn effects_step<M: Model, I: RotorInput>(
+pub(crate) fn effects_step<const N: usize, const Z: usize, M: NativeModel<N>, I: RotorInput>(
     model: &M,
     mixer: &Mixer,
     tab: &Tableau,
@@ -1723,65 +1774,28 @@ pub(crate) fn effects_step<M: Model, I: RotorInput>(
     motion: &Motion<'_>,
     k: usize,
     dt: f64,
-    z: &Augmented,
-) -> Augmented {
+    z: &SVector<f64, Z>,
+) -> SVector<f64, Z> {
     let n = motion.u0.len();
-    let with_rate = model.options().rotor_acceleration;
-    tab.step(k as f64 * dt, dt, z, |ts, zs| {
-        let x: State = zs.fixed_rows::<12>(0).into_owned();
-        let mut zd = Augmented::zeros();
-        let drive = effects_drive(
-            mixer,
-            input,
-            motion,
-            k,
-            ts,
-            &zs.as_slice()[12..12 + n],
-            &mut zd.as_mut_slice()[12..12 + n],
-            with_rate,
-        );
-        zd.fixed_rows_mut::<12>(0)
-            .copy_from(&model.derivative(&x, &drive));
-        zd
-    })
-}
-
-/// One step of [`Run::integrate_quat_effects`] (and of the stepper's, as [`effects_step`]):
-/// `z = [x, u]`, `x` the 13 components of [`NewtonEulerQuat`], the quaternion renormalized
-/// after the step.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn quat_effects_step<I: RotorInput>(
-    model: &NewtonEulerQuat,
-    mixer: &Mixer,
-    tab: &Tableau,
-    input: &I,
-    motion: &Motion<'_>,
-    k: usize,
-    dt: f64,
-    z: &QuatAugmented,
-) -> QuatAugmented {
-    let n = motion.u0.len();
-    let with_rate = model.options.rotor_acceleration;
+    let with_rate = model.with_rate();
     let mut z = tab.step(k as f64 * dt, dt, z, |ts, zs| {
-        let x: crate::models::QuatState = zs.fixed_rows::<13>(0).into_owned();
-        let mut zd = QuatAugmented::zeros();
+        let x: SVector<f64, N> = zs.fixed_rows::<N>(0).into_owned();
+        let mut zd = SVector::<f64, Z>::zeros();
         let drive = effects_drive(
             mixer,
             input,
             motion,
             k,
             ts,
-            &zs.as_slice()[13..13 + n],
-            &mut zd.as_mut_slice()[13..13 + n],
+            &zs.as_slice()[N..N + n],
+            &mut zd.as_mut_slice()[N..N + n],
             with_rate,
         );
-        zd.fixed_rows_mut::<13>(0)
-            .copy_from(&model.derivative(&x, &drive));
+        zd.fixed_rows_mut::<N>(0)
+            .copy_from(&model.native_derivative(&x, &drive));
         zd
     });
-    let norm = z.fixed_rows::<4>(3).norm();
-    z.fixed_rows_mut::<4>(3).unscale_mut(norm);
+    model.after_step(&mut z.as_mut_slice()[..N]);
     z
 }
 

@@ -41,8 +41,8 @@ use crate::models::{
 #[cfg(target_arch = "x86_64")]
 use crate::rollout::stepping::{lane_kernel, Effects, LaneStepper, Settings};
 use crate::rollout::{
-    check_finite, effects_step, quat_effects_step, Augmented, Kernel, Motion, QuatAugmented,
-    SampleCheck, SimConfig, Simulator,
+    check_finite, effects_step, Augmented, Kernel, Motion, QuatAugmented, SampleCheck, SimConfig,
+    Simulator,
 };
 use crate::scheme::Tableau;
 use crate::vehicle::{Mixer, RigidBody, Vehicle};
@@ -1111,7 +1111,7 @@ impl Env<'_> {
             let mut run = || -> Result<()> {
                 for _ in 0..self.steps {
                     let k = slot.step;
-                    slot.x = quat_effects_step(&model, mixer, tab, &input, &motion, k, dt, &slot.x);
+                    slot.x = effects_step(&model, mixer, tab, &input, &motion, k, dt, &slot.x);
                     slot.step = k + 1;
                     check_finite(slot.x.as_slice(), b, k + 1, dt)?;
                     let x: QuatState = slot.x.fixed_rows::<13>(0).into_owned();

@@ -14,8 +14,16 @@
 //! Every parameter is held per lane ([`EffectLanes`]), so each trajectory of a batch may fly its
 //! own motor and drag coefficients; the wind is per trajectory too ([`WindLanes`]). The algebra
 //! differs from the reference by rounding only (fused multiply-adds, `1 / tau_m` multiplied
-//! instead of divided by, the order of the sums); `tests/simd_kernels.rs` checks it. Where the
-//! motor and drag enter each model: `lane_models.rs` (as `models/*.rs`).
+//! instead of divided by, the order of the sums, `Q` summed as the symmetric matrix it is: six
+//! entries per rotor, not nine; N-E's isotropic linear drag `R^T (-A (R v - w)) = -A v_a` taken
+//! in the body frame, without the rotation); `tests/simd_kernels.rs` checks it. A term no lane
+//! has (no parasitic, linear or rotor drag; calm air) is skipped, not computed as zero. With
+//! first-order motors the motor rates, the mixer and the rotor sums are one pass over the rotors
+//! ([`EffectLanes::motor_drive`]). As everywhere in the kernels (`lanes.rs`), the hot code has no
+//! `std::array::from_fn`: its closure may stay out of line, compiled without the kernel's
+//! target features (it did, in the drag and the wind, costing more than the drag itself).
+//! Where the motor and drag enter each model:
+//! `lane_models.rs` (as `models/*.rs`).
 
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
@@ -25,7 +33,11 @@ use super::kinematics::{axpy, cross, dot, mat_vec, sub, Vec3};
 use crate::effects::Wind;
 use crate::lanes::Lane;
 use crate::scheme::MAX_STAGES;
-use crate::vehicle::{Drive, Vehicle};
+use crate::vehicle::{Drive, RotorColumn, Vehicle};
+
+/// The six entries of a symmetric 3 x 3 matrix, `(0,0), (1,0), (2,0), (1,1), (2,1), (2,2)`
+/// (its lower triangle by columns).
+const SYMMETRIC: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
 
 /// The motor and drag parameters of `W` trajectories, one per lane.
 #[derive(Clone, Debug)]
@@ -46,10 +58,21 @@ pub struct EffectLanes<L: Lane> {
     pub any_drag: bool,
     /// Some lane has rotor drag (else the rotor sums `U`, `P`, `Q` are not formed).
     pub any_rotor_drag: bool,
+    /// Some lane has parasitic drag (else `|v_a|` is not formed).
+    pub any_parasitic: bool,
+    /// Some lane has linear drag.
+    pub any_linear: bool,
+    /// Every lane's linear drag is isotropic (`A_x = A_y = A_z`): N-E takes it in the body
+    /// frame, `-A v_a`, which is `R^T (-A (p_dot - w))` with `p_dot = R v`.
+    pub linear_isotropic: bool,
+    /// Every lane flies in calm air (set by the task from its [`WindLanes`]; `false` is always
+    /// right): `v_a = v`, no rotation of the wind.
+    pub calm: bool,
     /// Per rotor: its hub `r_i`, m.
     pub hubs: Vec<Vec3<L>>,
-    /// Per rotor: `S(r_i) D S(r_i)` (columns), as the reference's `Mixer`.
-    pub hub_rates: Vec<[Vec3<L>; 3]>,
+    /// Per rotor: `S(r_i) D S(r_i)`, a symmetric matrix, as its six entries [`SYMMETRIC`]
+    /// (the reference's `Mixer` forms all nine).
+    pub hub_rates: Vec<[L; 6]>,
 }
 
 impl<L: Lane> EffectLanes<L> {
@@ -60,10 +83,25 @@ impl<L: Lane> EffectLanes<L> {
         let vec3 = |f: &dyn Fn(&Vehicle, usize) -> f64| -> Vec3<L> {
             std::array::from_fn(|j| L::from_fn(|l| f(vehicle(l), j)))
         };
-        let rates = |l: usize, i: usize| {
-            let v = vehicle(l);
-            let s = v.rotors[i].position.cross_matrix();
-            s * v.drag.rotor_matrix() * s
+        let any_rotor_drag = (0..L::W).any(|l| vehicle(l).drag.has_rotor_drag());
+        // S(r_i) D S(r_i) of lane l's rotor i, each formed once (as the reference's `Mixer`);
+        // none without rotor drag (they are not read then).
+        let rates: Vec<Vec<nalgebra::Matrix3<f64>>> = if any_rotor_drag {
+            (0..L::W)
+                .map(|l| {
+                    let v = vehicle(l);
+                    let d = v.drag.rotor_matrix();
+                    v.rotors
+                        .iter()
+                        .map(|r| {
+                            let s = r.position.cross_matrix();
+                            s * d * s
+                        })
+                        .collect()
+                })
+                .collect()
+        } else {
+            Vec::new()
         };
         let motor = |v: &Vehicle| {
             if v.motor.is_ideal() {
@@ -80,17 +118,24 @@ impl<L: Lane> EffectLanes<L> {
             parasitic: vec3(&|v, j| v.drag.parasitic[j]),
             rotor: vec3(&|v, j| v.drag.rotor[j / 2]),
             any_drag: (0..L::W).any(|l| !vehicle(l).drag.is_zero()),
-            any_rotor_drag: (0..L::W).any(|l| vehicle(l).drag.has_rotor_drag()),
+            any_rotor_drag,
+            any_parasitic: (0..L::W).any(|l| vehicle(l).drag.parasitic.iter().any(|&c| c != 0.0)),
+            any_linear: (0..L::W).any(|l| vehicle(l).drag.linear.iter().any(|&c| c != 0.0)),
+            linear_isotropic: (0..L::W).all(|l| {
+                let a = vehicle(l).drag.linear;
+                a[0] == a[1] && a[1] == a[2]
+            }),
+            calm: false,
             hubs: (0..n)
                 .map(|i| std::array::from_fn(|j| L::from_fn(|l| vehicle(l).rotors[i].position[j])))
                 .collect(),
-            hub_rates: (0..n)
-                .map(|i| {
-                    std::array::from_fn(|c| {
-                        std::array::from_fn(|r| L::from_fn(|l| rates(l, i)[(r, c)]))
-                    })
-                })
-                .collect(),
+            hub_rates: if any_rotor_drag {
+                (0..n)
+                    .map(|i| SYMMETRIC.map(|(c, r)| L::from_fn(|l| rates[l][i][(r, c)])))
+                    .collect()
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -107,67 +152,144 @@ impl<L: Lane> EffectLanes<L> {
         if !self.any_rotor_drag {
             return;
         }
+        let mut q = [L::splat(0.0); 6];
         for i in 0..self.hubs.len() {
-            let u = speed(i);
-            let (r, q) = (&self.hubs[i], &self.hub_rates[i]);
-            drive.speed_sum = drive.speed_sum + u;
-            for j in 0..3 {
-                drive.speed_moment[j] = r[j].mul_add(u, drive.speed_moment[j]);
-                for k in 0..3 {
-                    drive.rotor_drag_rate[j][k] = q[j][k].mul_add(u, drive.rotor_drag_rate[j][k]);
-                }
-            }
+            self.add_rotor(i, speed(i), drive, &mut q);
+        }
+        Self::set_rotor_drag_rate(drive, &q);
+    }
+
+    /// Rotor `i`'s terms of `U`, `P` (into `drive`) and `Q` (its entries [`SYMMETRIC`], into
+    /// `q`) at speed `u`.
+    #[inline(always)]
+    fn add_rotor(&self, i: usize, u: L, drive: &mut Drive<L>, q: &mut [L; 6]) {
+        let (r, rate) = (&self.hubs[i], &self.hub_rates[i]);
+        drive.speed_sum = drive.speed_sum + u;
+        for j in 0..3 {
+            drive.speed_moment[j] = r[j].mul_add(u, drive.speed_moment[j]);
+        }
+        for e in 0..6 {
+            q[e] = rate[e].mul_add(u, q[e]);
         }
     }
 
-    /// The drag at world velocity `p_dot`, body velocity `v = R^T p_dot` and body rate `omega`
-    /// under `drive` (its wind and rotor sums), `r_t_mul` the map `R^T` of the attitude (module docs;
-    /// the reference's `drag_wrench`).
+    /// `drive`'s `Q` (columns) from its entries [`SYMMETRIC`].
     #[inline(always)]
-    pub fn drag(
+    fn set_rotor_drag_rate(drive: &mut Drive<L>, q: &[L; 6]) {
+        for (e, &(c, r)) in SYMMETRIC.iter().enumerate() {
+            drive.rotor_drag_rate[c][r] = q[e];
+            drive.rotor_drag_rate[r][c] = q[e];
+        }
+    }
+
+    /// The drive of first-order motors at speeds `speed(i)` under the commands `command(i)`, in
+    /// one pass over the rotors: each motor's rate `u_dot_i` ([`EffectLanes::motor_rate`],
+    /// handed to `rate(i, u_dot_i)`), the mixer of `columns` ([`crate::vehicle::mix`]: the same
+    /// sums in the same order, with `spin_rate` from the motor rates if `with_rate`) and the
+    /// rotor sums ([`EffectLanes::rotor_sums`]).
+    #[inline(always)]
+    pub fn motor_drive(
+        &self,
+        columns: &[RotorColumn<L>],
+        command: impl Fn(usize) -> L,
+        speed: impl Fn(usize) -> L,
+        mut rate: impl FnMut(usize, L),
+        with_rate: bool,
+    ) -> Drive<L> {
+        let mut d = Drive::zero();
+        let mut q = [L::splat(0.0); 6];
+        for i in 0..columns.len() {
+            let col = &columns[i];
+            let u = speed(i);
+            let u_dot = self.motor_rate(command(i), u);
+            rate(i, u_dot);
+            let w = u * u;
+            d.thrust = col.thrust.mul_add(w, d.thrust);
+            d.torque[0] = col.moment[0].mul_add(w, d.torque[0]);
+            d.torque[1] = col.moment[1].mul_add(w, d.torque[1]);
+            d.torque[2] = col.moment[2].mul_add(w, d.torque[2]);
+            d.spin = col.spin.mul_add(u, d.spin);
+            if with_rate {
+                d.spin_rate = col.spin.mul_add(u_dot, d.spin_rate);
+            }
+            if self.any_rotor_drag {
+                self.add_rotor(i, u, &mut d, &mut q);
+            }
+        }
+        if self.any_rotor_drag {
+            Self::set_rotor_drag_rate(&mut d, &q);
+        }
+        d
+    }
+
+    /// The air velocity in the body frame `v_a = v - R^T w` at body velocity `v` (`v` itself in
+    /// calm air), `r_t_mul` the map `R^T`.
+    #[inline(always)]
+    pub fn air_velocity(
         &self,
         drive: &Drive<L>,
         r_t_mul: impl Fn(Vec3<L>) -> Vec3<L>,
-        p_dot: &Vec3<L>,
         v: &Vec3<L>,
-        omega: &Vec3<L>,
-    ) -> DragLanes<L> {
-        let w = drive.wind;
-        let v_a = sub(v, &r_t_mul(w));
-        let speed = dot(&v_a, &v_a).sqrt();
-        let mut body_force = [L::splat(0.0); 3];
-        let mut world_force = [L::splat(0.0); 3];
-        for j in 0..3 {
-            body_force[j] = -(speed * (self.parasitic[j] * v_a[j]));
-            world_force[j] = -(self.linear[j] * (p_dot[j] - w[j]));
-        }
-        let mut moment = [L::splat(0.0); 3];
-        if self.any_rotor_drag {
-            let p = drive.speed_moment;
-            let hub = axpy(&v_a, drive.speed_sum, &cross(omega, &p));
-            let d_va: Vec3<L> = std::array::from_fn(|j| self.rotor[j] * v_a[j]);
-            for j in 0..3 {
-                body_force[j] = (-self.rotor[j]).mul_add(hub[j], body_force[j]);
-            }
-            moment = sub(&mat_vec(&drive.rotor_drag_rate, omega), &cross(&p, &d_va));
-        }
-        DragLanes {
-            body_force,
-            world_force,
-            moment,
+    ) -> Vec3<L> {
+        if self.calm {
+            *v
+        } else {
+            sub(v, &r_t_mul(drive.wind))
         }
     }
-}
 
-/// The drag forces and moment at one state per lane (the reference's `DragWrench`).
-#[derive(Clone, Copy, Debug)]
-pub struct DragLanes<L> {
-    /// Rotor plus parasitic drag, body frame, N.
-    pub body_force: Vec3<L>,
-    /// Linear drag, world frame, N.
-    pub world_force: Vec3<L>,
-    /// The rotor drag's moment, body frame, N m.
-    pub moment: Vec3<L>,
+    /// The velocity relative to the air in the world frame, `p_dot - w` (`p_dot` in calm air).
+    #[inline(always)]
+    pub fn relative_velocity(&self, drive: &Drive<L>, p_dot: &Vec3<L>) -> Vec3<L> {
+        if self.calm {
+            *p_dot
+        } else {
+            sub(p_dot, &drive.wind)
+        }
+    }
+
+    /// The linear drag `-diag(A) a`: of `a = p_dot - w` the world force, of `a = v_a` (isotropic
+    /// `A`, [`EffectLanes::linear_isotropic`]) its body-frame form.
+    #[inline(always)]
+    pub fn linear_force(&self, a: &Vec3<L>) -> Vec3<L> {
+        let mut f = [L::splat(0.0); 3];
+        for j in 0..3 {
+            f[j] = -(self.linear[j] * a[j]);
+        }
+        f
+    }
+
+    /// The rotor and parasitic drag at air velocity `v_a` (body frame) and body rate `omega`
+    /// under `drive`'s rotor sums: the body force `-D (U v_a + omega x P) - |v_a| diag(c_D) v_a`
+    /// and the moment `-P x (D v_a) + Q omega` (module docs; the reference's `drag_wrench`
+    /// without the linear drag), or `None` if no lane has either.
+    #[inline(always)]
+    pub fn body_drag(
+        &self,
+        drive: &Drive<L>,
+        v_a: &Vec3<L>,
+        omega: &Vec3<L>,
+    ) -> Option<(Vec3<L>, Option<Vec3<L>>)> {
+        let mut body_force = [L::splat(0.0); 3];
+        if self.any_parasitic {
+            let speed = dot(v_a, v_a).sqrt();
+            for j in 0..3 {
+                body_force[j] = -(speed * (self.parasitic[j] * v_a[j]));
+            }
+        }
+        if !self.any_rotor_drag {
+            return self.any_parasitic.then_some((body_force, None));
+        }
+        let p = drive.speed_moment;
+        let hub = axpy(v_a, drive.speed_sum, &cross(omega, &p));
+        let mut d_va = [L::splat(0.0); 3];
+        for j in 0..3 {
+            d_va[j] = self.rotor[j] * v_a[j];
+            body_force[j] = (-self.rotor[j]).mul_add(hub[j], body_force[j]);
+        }
+        let moment = sub(&mat_vec(&drive.rotor_drag_rate, omega), &cross(&p, &d_va));
+        Some((body_force, Some(moment)))
+    }
 }
 
 /// The wind of a chunk's trajectories (world frame, m/s), per stage of each step.
@@ -266,7 +388,13 @@ impl<'a, L: Lane> WindLanes<'a, L> {
             Self::Calm => {}
             Self::Fixed(w) => out[..times.len()].fill(*w),
             Self::Held(rows) => {
-                let w: Vec3<L> = std::array::from_fn(|j| L::from_fn(|l| rows[l][3 * step + j]));
+                let mut w = [L::splat(0.0); 3];
+                for j in 0..3 {
+                    w[j] = L::from_fn(
+                        #[inline(always)]
+                        |l| rows[l][3 * step + j],
+                    );
+                }
                 out[..times.len()].fill(w);
             }
             Self::Sine {
@@ -280,10 +408,10 @@ impl<'a, L: Lane> WindLanes<'a, L> {
                         Some(f) => out[s] = out[f],
                         None => {
                             let t = L::splat(times[s]);
-                            out[s] = std::array::from_fn(|j| {
+                            for j in 0..3 {
                                 let (sin, _) = omega[j].mul_add(t, phase[j]).sin_cos();
-                                amplitude[j].mul_add(sin, offset[j])
-                            });
+                                out[s][j] = amplitude[j].mul_add(sin, offset[j]);
+                            }
                         }
                     }
                 }

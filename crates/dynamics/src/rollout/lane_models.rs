@@ -185,8 +185,8 @@ impl LaneModel for NewtonEulerLanes {
 /// is `R^T`, `r_t_e3 = R^T e3`, `p_dot = R v` the world velocity.
 ///
 /// `v_dot = (T/m) e3 - omega x v - g R^T e3` (eq. 3), `omega_dot = J^-1 (M + M_g - omega x J
-/// omega)` (eq. 2); with drag (section 7) `v_dot += (F_b + R^T F_w) / m` and the drag moment
-/// joins `M`.
+/// omega)` (eq. 2); with drag (section 7) `v_dot += (F_b + R^T F_w) / m` (an isotropic `F_w`
+/// taken in the body frame: `R^T (-A (R v - w)) = -A v_a`) and the drag moment joins `M`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn body_accelerations<L: Lane, const FX: bool>(
@@ -209,19 +209,36 @@ pub(super) fn body_accelerations<L: Lane, const FX: bool>(
         // A closure of its own, inlined: `&r_t_mul` would be called through `&F`'s `Fn`
         // impl, which may stay out of line and so lack the kernel's target features.
         #[allow(clippy::redundant_closure)]
-        let f = fx.drag(
+        let v_a = fx.air_velocity(
             drive,
             #[inline(always)]
             |w| r_t_mul(w),
-            p_dot,
             v,
-            omega,
         );
-        let world = r_t_mul(f.world_force);
-        for j in 0..3 {
-            v_dot[j] = (f.body_force[j] + world[j]).mul_add(vehicle.inv_mass, v_dot[j]);
+        let mut force = None;
+        if let Some((body_force, moment)) = fx.body_drag(drive, &v_a, omega) {
+            force = Some(body_force);
+            if let Some(moment) = moment {
+                m = add(&m, &moment);
+            }
         }
-        m = add(&m, &f.moment);
+        if fx.any_linear {
+            // R^T F_l; isotropic: -A v_a, the same without the rotation.
+            let linear = if fx.linear_isotropic {
+                fx.linear_force(&v_a)
+            } else {
+                r_t_mul(fx.linear_force(&fx.relative_velocity(drive, p_dot)))
+            };
+            force = Some(match force {
+                Some(f) => add(&f, &linear),
+                None => linear,
+            });
+        }
+        if let Some(f) = force {
+            for j in 0..3 {
+                v_dot[j] = f[j].mul_add(vehicle.inv_mass, v_dot[j]);
+            }
+        }
     }
     let gyro = cross(omega, &mat_vec(&vehicle.inertia, omega));
     let omega_dot = mat_vec(&vehicle.inertia_inv, &sub(&m, &gyro));
@@ -237,7 +254,7 @@ pub(super) fn body_accelerations<L: Lane, const FX: bool>(
 /// `1/2 grad = ((omega x e_c) . h, x2 . h, 0)`; `C eta_dot = that sum + W^T J W_dot eta_dot - 1/2 grad`.
 ///
 /// With drag (section 7): the drag moment joins `M` before `W^T` (r-E-L) and
-/// `(R F_b + F_w) / m` joins `p_ddot`.
+/// `(R F_b + F_w) / m` joins `p_ddot`, with `v_a = R^T (p_dot - w)` (one rotation).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn lagrange<L: Lane, const FX: bool>(
@@ -274,17 +291,24 @@ fn lagrange<L: Lane, const FX: bool>(
     if let (true, Some(fx)) = (FX, effects)
         && fx.any_drag
     {
-        let v = k.r_t_mul(p_dot);
-        let f = fx.drag(
-            drive,
-            #[inline(always)]
-            |w| k.r_t_mul(w),
-            &p_dot,
-            &v,
-            &omega,
-        );
-        m = add(&m, &f.moment);
-        drag_force = Some(add(&k.r_mul(f.body_force), &f.world_force));
+        let rel = fx.relative_velocity(drive, &p_dot);
+        // v_a = R^T (p_dot - w): one rotation.
+        if fx.any_parasitic || fx.any_rotor_drag {
+            let v_a = k.r_t_mul(rel);
+            if let Some((body_force, moment)) = fx.body_drag(drive, &v_a, &omega) {
+                if let Some(moment) = moment {
+                    m = add(&m, &moment);
+                }
+                drag_force = Some(k.r_mul(body_force));
+            }
+        }
+        if fx.any_linear {
+            let linear = fx.linear_force(&rel);
+            drag_force = Some(match drag_force {
+                Some(f) => add(&f, &linear),
+                None => linear,
+            });
+        }
     }
     let tau = if revised { k.w_t_mul(&m) } else { m };
     // eta_ddot = J_R^-1 (tau - C eta_dot) with J_R = W^T J W applied as W^-1 J^-1 W^-T: the

@@ -34,7 +34,7 @@ use crate::lanes::{Lane, Shuffle};
 use crate::models::{ModelOptions, State};
 use crate::scheme::{Tableau, MAX_STAGES};
 use crate::sequence::{EulerSequence, Trig};
-use crate::vehicle::{mix, Drive, RigidBody, Vehicle};
+use crate::vehicle::{Drive, RigidBody, Vehicle};
 
 /// Which vehicle each trajectory flies.
 #[derive(Clone, Copy, Debug)]
@@ -163,14 +163,22 @@ pub(super) fn task<
     let vehicles: Vec<VehicleLanes<L>> = (0..chunks)
         .map(|c| VehicleLanes::new(|l| job.fleet.get(trajectories[c][l])))
         .collect();
+    // A shared vehicle's effect lanes are the same in every chunk: built once.
+    let shared_effects = match (fx, job.fleet) {
+        (Some(_), Fleet::Shared(_, vehicle)) => Some(EffectLanes::<L>::new(|_| vehicle)),
+        _ => None,
+    };
     let (effects, winds): (Vec<EffectLanes<L>>, Vec<WindLanes<'_, L>>) = match fx {
         Some(e) => (0..chunks)
             .map(|c| {
                 let t = &trajectories[c];
-                (
-                    EffectLanes::new(|l| job.fleet.get(t[l]).1),
-                    WindLanes::new(|l| e.wind(t[l])),
-                )
+                let mut fx = match &shared_effects {
+                    Some(shared) => shared.clone(),
+                    None => EffectLanes::new(|l| job.fleet.get(t[l]).1),
+                };
+                let wind = WindLanes::new(|l| e.wind(t[l]));
+                fx.calm = matches!(wind, WindLanes::Calm);
+                (fx, wind)
             })
             .unzip(),
         None => (Vec::new(), Vec::new()),
@@ -388,9 +396,10 @@ pub(super) fn task<
 
 /// The drive of stage `i` with the effects of docs/design.md section 7: with first-order motors
 /// (`motor_rows` of them, the state `z` holding their speeds in rows `from..`) the mixer of the
-/// motor speeds and their rates `u_dot_i = (clamp(u_cmd_i) - u_i) / tau_m` (written into rows
-/// `from..` of `z_dot`), else `commanded` (the mixer of the commands); then the rotor-drag sums
-/// and the wind.
+/// motor speeds, their rates `u_dot_i = (clamp(u_cmd_i) - u_i) / tau_m` (written into rows
+/// `from..` of `z_dot`) and the rotor-drag sums, in one pass over the rotors
+/// ([`EffectLanes::motor_drive`]), else `commanded` (the mixer of the commands) and the
+/// rotor-drag sums of the commands; then the wind.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn effect_drive<L: Shuffle, const D: usize>(
@@ -435,23 +444,15 @@ pub(super) fn effect_drive_of<L: Shuffle, const D: usize>(
     wind: [L; 3],
 ) -> Drive<L> {
     let mut drive = if motor_rows > 0 {
-        for r in 0..motor_rows {
-            z_dot[from + r] = fx.motor_rate(command(r), z[from + r]);
-        }
-        let mut d = mix(
+        fx.motor_drive(
             &vehicle.rotors,
+            command,
             #[inline(always)]
             |r| z[from + r],
             #[inline(always)]
-            |r| z_dot[from + r],
+            |r, u_dot| z_dot[from + r] = u_dot,
             with_rate,
-        );
-        fx.rotor_sums(
-            #[inline(always)]
-            |r| z[from + r],
-            &mut d,
-        );
-        d
+        )
     } else {
         let mut d = commanded.drive();
         fx.rotor_sums(command, &mut d);
