@@ -590,7 +590,8 @@ fn winds<'a>(rng: &mut ChaCha8Rng, batch: usize, rows: &'a [Vec<f64>]) -> Vec<Wi
 
 /// Rollouts with every effect on (motors as states, rotor, parasitic and linear drag, wind
 /// of each kind per trajectory, per-trajectory vehicles, the rotor-acceleration torque of the
-/// motor state): the fast kernels against the reference path, every model, every scheme, four
+/// motor state; and one shared vehicle with isotropic linear drag in calm air): the fast
+/// kernels against the reference path, every model, every scheme, four
 /// sequences (the paper's, whose axes are compile-time constants, and three read at run time),
 /// quadrotors (the small motor state) and hexarotors; the motor speeds too.
 #[test]
@@ -611,7 +612,11 @@ fn effects_rollouts_agree_with_the_reference() {
         (EulerSequence::Zxz, 4),
         (EulerSequence::Yzx, 8),
     ] {
-        let vehicles: Vec<Vehicle> = (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+        let mut vehicles: Vec<Vehicle> =
+            (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+        // The shared vehicle of the calm case below: isotropic linear drag, which N-E's kernels
+        // take in the body frame.
+        vehicles[0].drag.linear = [vehicles[0].drag.linear[0]; 3];
         let q0: Vec<State> = (0..batch)
             .map(|_| {
                 let mut q = near_centre_state(&mut rng, seq) * 0.5;
@@ -651,7 +656,17 @@ fn effects_rollouts_agree_with_the_reference() {
                 },
                 "default u0, one wind",
             ),
+            (
+                BatchExtras {
+                    rotor_speeds0: None,
+                    winds: &[],
+                },
+                "calm, one vehicle",
+            ),
         ] {
+            // The calm case flies vehicles[0] in every trajectory (the kernels' shared effect
+            // lanes and calm air).
+            let fleet = (!extras.winds.is_empty()).then_some(&vehicles[..]);
             for model in ModelKind::ALL {
                 for scheme in Scheme::ALL {
                     let mut cfg = config(model, scheme, seq, Record::All);
@@ -665,7 +680,7 @@ fn effects_rollouts_agree_with_the_reference() {
                         let mut u = vec![0.0; batch * (steps + 1) * n];
                         let o = sim
                             .rollout_batch_with_into(
-                                Some(&vehicles),
+                                fleet,
                                 &q0,
                                 &held,
                                 steps,
