@@ -612,8 +612,7 @@ fn effects_rollouts_agree_with_the_reference() {
         (EulerSequence::Zxz, 4),
         (EulerSequence::Yzx, 8),
     ] {
-        let mut vehicles: Vec<Vehicle> =
-            (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
+        let mut vehicles: Vec<Vehicle> = (0..batch).map(|_| effect_vehicle(&mut rng, n)).collect();
         // The shared vehicle of the calm case below: isotropic linear drag, which N-E's kernels
         // take in the body frame.
         vehicles[0].drag.linear = [vehicles[0].drag.linear[0]; 3];
