@@ -37,7 +37,9 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="wall clock, or process CPU time on one thread")
+    ap.add_argument(
+        "--clock", choices=("wall", "cpu"), default="wall", help="wall clock, or process CPU time on one thread"
+    )
     args = ap.parse_args()
     clock = time.process_time if args.clock == "cpu" else time.perf_counter
     threads = 1 if args.clock == "cpu" else None
