@@ -59,12 +59,6 @@ impl Weights {
         Ok(Self { n, w, diagonal })
     }
 
-    /// Some weight in a row or column `from..` is not zero (`e_i` for `i >= from` counts).
-    fn reads_from(&self, from: usize) -> bool {
-        let n = self.n;
-        (0..n * n).any(|i| (i / n >= from || i % n >= from) && self.w[i] != 0.0)
-    }
-
     /// `diag(d)`.
     pub fn diagonal(name: &str, d: &[f64]) -> Result<Self> {
         let n = d.len();
@@ -110,9 +104,6 @@ pub struct QuadraticCost {
     reference: Vec<f64>,
     /// `(n,)`.
     u_ref: Vec<f64>,
-    /// `Q` or `Q_N` weighs the rates (`q[6..12]`, the rows that differ from a native
-    /// Newton-Euler state): the kernels convert to canonical `q` only then.
-    reads_rates: bool,
 }
 
 impl QuadraticCost {
@@ -153,14 +144,12 @@ impl QuadraticCost {
                 ));
             }
         }
-        let reads_rates = q.reads_from(6) || q_final.reads_from(6);
         Ok(Self {
             q,
             q_final,
             r,
             reference,
             u_ref,
-            reads_rates,
         })
     }
 
@@ -185,16 +174,6 @@ impl QuadraticCost {
             ));
         }
         Ok(())
-    }
-
-    /// Whether a weight of `Q` or `Q_N` on the rates `q[6..12]` is not zero. If none is, the
-    /// state cost is the same whatever rows `6..12` hold (finite: a zero weight times a finite
-    /// error adds zero, and a non-finite state fails the trajectory, whose cost is NaN), so
-    /// the fast kernels pass a native state whose rows `0..6` are `(p, eta)` as they are, not
-    /// converted (`task.rs`).
-    #[inline(always)]
-    pub(crate) fn reads_rates(&self) -> bool {
-        self.reads_rates
     }
 
     /// `e_k^T Q e_k` of sample `k` of `steps` (`Q_N` at `k = steps`).

@@ -60,6 +60,17 @@ impl SequenceAxes {
             proper: a == c,
         }
     }
+
+    /// The axes of `seq`, or (`ZYX`: a kernel compiled for the paper's `zyx`) of `zyx` as
+    /// constants, whatever `seq` says: the kernels' preamble (`task.rs`, `stepping.rs`).
+    #[inline(always)]
+    pub fn of<const ZYX: bool>(seq: EulerSequence) -> Self {
+        if ZYX {
+            const { Self::new(EulerSequence::Zyx) }
+        } else {
+            Self::new(seq)
+        }
+    }
 }
 
 // The bounds sit on the (crate-private) methods: `Shuffle` is private to the crate.

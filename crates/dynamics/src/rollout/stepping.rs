@@ -36,7 +36,7 @@ use super::lane_models::{
     EulerLagrangeLanes, LaneModel, LaneState, NewtonEulerLanes, RevisedEulerLagrangeLanes,
     VehicleLanes,
 };
-use super::task::{effect_drive_of, finite_rows, head};
+use super::task::{effect_drive_of, finite_rows, head, stage_derivative};
 use super::Kernel;
 use crate::lanes::{F64x4, F64x8, Lane, Shuffle};
 use crate::models::{ModelKind, ModelOptions, State};
@@ -417,14 +417,6 @@ impl LaneStepper {
     }
 }
 
-fn axes_of<const ZYX: bool>(options: &ModelOptions) -> SequenceAxes {
-    if ZYX {
-        const { SequenceAxes::new(EulerSequence::Zyx) }
-    } else {
-        SequenceAxes::new(options.sequence)
-    }
-}
-
 /// Lane `l` of `new` where bit `l` of `mask` is set, else of `old`.
 #[inline(always)]
 fn blend<L: Lane>(mask: u32, new: L, old: L) -> L {
@@ -444,7 +436,7 @@ fn reset_lanes<M: LaneModel, L: Shuffle>(
     batch: usize,
 ) {
     let w = L::W;
-    let axes = axes_of::<false>(&s.options);
+    let axes = SequenceAxes::new(s.options.sequence);
     let check = SampleCheck::<L>::new(s.options.sequence, s.dt, s.tol);
     let check1 = SampleCheck::<f64>::new(s.options.sequence, s.dt, s.tol);
     for (c, chunk) in lanes.chunks.iter_mut().enumerate() {
@@ -534,7 +526,7 @@ fn step_lanes<
         motor_rows,
     } = *call;
     assert!(D >= 12 + motor_rows && (FX || D == 12));
-    let axes = axes_of::<ZYX>(&s.options);
+    let axes = SequenceAxes::of::<ZYX>(s.options.sequence);
     let check = SampleCheck::<L>::new(s.options.sequence, s.dt, s.tol);
     let (tab, h, opts) = (s.tableau, s.dt, &s.options);
     let with_rate = opts.rotor_acceleration;
@@ -579,48 +571,30 @@ fn step_lanes<
                 &z,
                 #[inline(always)]
                 |i, zi| {
-                    let xi = head(zi);
-                    let trig = if i == 0 {
-                        t0
-                    } else {
-                        Trig::of_lanes::<SOLO>([xi[3], xi[4], xi[5]])
-                    };
-                    let mut zd = [L::splat(0.0); D];
-                    let xd = if FX {
-                        let drive = effect_drive_of(
-                            effect,
-                            vehicle,
-                            #[inline(always)]
-                            |r| command[r],
-                            &commanded,
-                            zi,
-                            &mut zd,
-                            (12, motor_rows),
-                            with_rate,
-                            wind,
-                        );
-                        M::derivative::<L, true>(
-                            vehicle,
-                            opts,
-                            &axes,
-                            &xi,
-                            &trig,
-                            &drive,
-                            Some(effect),
-                        )
-                    } else {
-                        M::derivative::<L, false>(
-                            vehicle,
-                            opts,
-                            &axes,
-                            &xi,
-                            &trig,
-                            &commanded.drive(),
-                            None,
-                        )
-                    };
-                    zd[..12].copy_from_slice(&xd);
-                    zd
+                    stage_derivative::<M, L, SOLO, D, FX>(
+                        vehicle,
+                        opts,
+                        &axes,
+                        (i, zi),
+                        &t0,
+                        Some(effect),
+                        &commanded,
+                        #[inline(always)]
+                        |fx, zd| {
+                            effect_drive_of(
+                                fx,
+                                vehicle,
+                                #[inline(always)]
+                                |r| command[r],
+                                &commanded,
+                                zi,
+                                zd,
+                                (12, motor_rows),
+                                with_rate,
+                                wind,
+                            )
+                        },
+                    )
                 },
             );
             let x = head(&z);
@@ -676,7 +650,7 @@ fn read_q_lanes<M: LaneModel, L: Shuffle>(
 ) {
     let w = L::W;
     let batch = q0.len();
-    let axes = axes_of::<false>(&s.options);
+    let axes = SequenceAxes::new(s.options.sequence);
     for (c, chunk) in lanes.chunks.iter().enumerate() {
         let q = M::q_from_native(&axes, &chunk.x, &chunk.trig);
         let mut cols = [[0.0; 8]; 12];

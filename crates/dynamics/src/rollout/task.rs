@@ -33,7 +33,7 @@ use crate::error::Result;
 use crate::lanes::{Lane, Shuffle};
 use crate::models::{ModelOptions, State};
 use crate::scheme::{Tableau, MAX_STAGES};
-use crate::sequence::{EulerSequence, Trig};
+use crate::sequence::Trig;
 use crate::vehicle::{mix, Drive, RigidBody, Vehicle};
 
 /// Which vehicle each trajectory flies.
@@ -138,11 +138,7 @@ pub(super) fn task<
 ) {
     let w = L::W;
     let seq = job.options.sequence;
-    let axes = if ZYX {
-        const { SequenceAxes::new(EulerSequence::Zyx) }
-    } else {
-        SequenceAxes::new(seq)
-    };
+    let axes = SequenceAxes::of::<ZYX>(seq);
     let count = outcomes.len();
     let chunks = count.div_ceil(w);
     let (tab, h) = (job.tableau, job.dt);
@@ -272,29 +268,21 @@ pub(super) fn task<
             }
             measure[c] = m;
             eta2[c] = xc[4];
-            if let Some(sink) = job.cost {
-                let q = if k == 0 {
-                    std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[c][l]][i]))
-                } else if sink.cost.reads_rates() {
-                    M::q_from_native(&axes, &native, &trig)
-                } else {
-                    // Rows 0..6 of every native state here are `(p, eta)`, as in q; the
-                    // cost weighs no other row (`QuadraticCost::reads_rates`).
-                    native
-                };
-                costs[c] = costs[c] + sink.cost.state(k, job.steps, &q);
-            }
-            // The first sample is q0 itself, written by `start`.
-            if keep && k > 0 {
-                out.write_lanes(
-                    &M::q_from_native(&axes, &native, &trig),
-                    alive[c],
-                    c * w,
-                    slot,
-                );
-                out.write_speeds(&xc, 12, alive[c], c * w, slot);
-            }
             if last {
+                // No step follows: the last sample converts on its own.
+                let q = M::q_from_native(&axes, &native, &trig);
+                if let Some(sink) = job.cost {
+                    let q = if k == 0 {
+                        q0_lanes(job, &trajectories[c])
+                    } else {
+                        q
+                    };
+                    costs[c] = costs[c] + sink.cost.state(k, job.steps, &q);
+                }
+                if keep && k > 0 {
+                    out.write_lanes(&q, alive[c], c * w, slot);
+                    out.write_speeds(&xc, 12, alive[c], c * w, slot);
+                }
                 continue;
             }
             if !shared {
@@ -303,16 +291,14 @@ pub(super) fn task<
             if !same_drive && !motor {
                 speeds.mix(&vehicles[c], drives);
             }
-            if let Some(sink) = job.cost {
-                costs[c] = costs[c] + sink.cost.input(|r| speeds.command(0, r));
-            }
             if FX && !same_wind {
                 winds[c].at(&wind_nodes, k, times, &mut wind);
             }
             let vehicle = &vehicles[c];
             let effect = effects.get(c);
-            let speeds = &speeds;
             let (drives, wind) = (&*drives, &wind);
+            // Rows 0..6 of the derivative of stage 1 (at x itself).
+            let mut rates = [L::splat(0.0); 6];
             // Inlined, as every closure here: a closure left out of line would be compiled
             // without the kernel's target features.
             x[c] = tab.step_lanes(
@@ -320,52 +306,61 @@ pub(super) fn task<
                 &xc,
                 #[inline(always)]
                 |i, zi| {
-                    let xi = head(zi);
-                    // Stage 1 evaluates at x itself, whose sines and cosines are at hand.
-                    let trig = if i == 0 {
-                        trig
-                    } else {
-                        Trig::of_lanes::<SOLO>([xi[3], xi[4], xi[5]])
-                    };
-                    let mut zd = [L::splat(0.0); D];
-                    let xd = match effect {
-                        Some(fx) if FX => {
-                            let drive = effect_drive::<L, D>(
+                    let zd = stage_derivative::<M, L, SOLO, D, FX>(
+                        vehicle,
+                        &job.options,
+                        &axes,
+                        (i, zi),
+                        &trig,
+                        effect,
+                        &drives[i],
+                        #[inline(always)]
+                        |fx, zd| {
+                            effect_drive::<L, D>(
                                 fx,
                                 vehicle,
-                                speeds,
+                                &speeds,
                                 &drives[i],
                                 zi,
-                                &mut zd,
+                                zd,
                                 i,
                                 (12, motor_rows),
                                 with_rate,
                                 wind[i],
-                            );
-                            M::derivative::<L, true>(
-                                vehicle,
-                                &job.options,
-                                &axes,
-                                &xi,
-                                &trig,
-                                &drive,
-                                Some(fx),
                             )
-                        }
-                        _ => M::derivative::<L, false>(
-                            vehicle,
-                            &job.options,
-                            &axes,
-                            &xi,
-                            &trig,
-                            &drives[i].drive(),
-                            None,
-                        ),
-                    };
-                    zd[..12].copy_from_slice(&xd);
+                        },
+                    );
+                    if i == 0 {
+                        rates.copy_from_slice(&zd[..6]);
+                    }
                     zd
                 },
             );
+            if job.cost.is_none() && !(keep && k > 0) {
+                continue;
+            }
+            // The sample at the step's start, FSAL-like: canonical q = (p, eta, p_dot,
+            // eta_dot), and (p_dot, eta_dot) are rows 0..6 of the derivative the step's first
+            // stage has just evaluated at x, with x's sines and cosines (`LaneModel`: rows 0..6
+            // of every native state are (p, eta)). For N-E they are R v and W^-1 omega by the
+            // very operations of `q_from_native`, for E-L and r-E-L rows 6..12 of x copied: the
+            // same bits as converting, without a second R, W^-1 and 1 / det W per sample.
+            let mut q = native;
+            q[6..].copy_from_slice(&rates);
+            if let Some(sink) = job.cost {
+                let qk = if k == 0 {
+                    q0_lanes(job, &trajectories[c])
+                } else {
+                    q
+                };
+                costs[c] = costs[c] + sink.cost.state(k, job.steps, &qk);
+                costs[c] = costs[c] + sink.cost.input(|r| speeds.command(0, r));
+            }
+            // The first sample is q0 itself, written by `start`.
+            if keep && k > 0 {
+                out.write_lanes(&q, alive[c], c * w, slot);
+                out.write_speeds(&xc, 12, alive[c], c * w, slot);
+            }
         }
         if keep {
             slot += 1;
@@ -384,6 +379,48 @@ pub(super) fn task<
             }
         }
     }
+}
+
+/// The derivative of stage `i` of a step at `z_i` (a chunk's state `[x, u]` of `D`
+/// components), the one stage of every fast-kernel step (a rollout's task, the lane stepper's
+/// `stepping.rs`): stage 1 evaluates at the step's start, whose sines and cosines `trig0` are
+/// at hand (the sample check's), the later stages at their own; with `FX` and `effect`, under
+/// the drive of `drive_fx` (motors, drag and wind, docs/design.md section 7: it writes the
+/// motor rows of the derivative), else under `plain`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn stage_derivative<
+    M: LaneModel,
+    L: Shuffle,
+    const SOLO: bool,
+    const D: usize,
+    const FX: bool,
+>(
+    vehicle: &VehicleLanes<L>,
+    options: &ModelOptions,
+    axes: &SequenceAxes,
+    (i, zi): (usize, &[L; D]),
+    trig0: &Trig<L>,
+    effect: Option<&EffectLanes<L>>,
+    plain: &RotorDrive<L>,
+    drive_fx: impl FnOnce(&EffectLanes<L>, &mut [L; D]) -> Drive<L>,
+) -> [L; D] {
+    let xi = head(zi);
+    let trig = if i == 0 {
+        *trig0
+    } else {
+        Trig::of_lanes::<SOLO>([xi[3], xi[4], xi[5]])
+    };
+    let mut zd = [L::splat(0.0); D];
+    let xd = match effect {
+        Some(fx) if FX => {
+            let drive = drive_fx(fx, &mut zd);
+            M::derivative::<L, true>(vehicle, options, axes, &xi, &trig, &drive, Some(fx))
+        }
+        _ => M::derivative::<L, false>(vehicle, options, axes, &xi, &trig, &plain.drive(), None),
+    };
+    zd[..12].copy_from_slice(&xd);
+    zd
 }
 
 /// The drive of stage `i` with the effects of docs/design.md section 7: with first-order motors
@@ -461,6 +498,13 @@ pub(super) fn effect_drive_of<L: Shuffle, const D: usize>(
     drive
 }
 
+/// The initial states of the chunk whose lane `l` is trajectory `trajectories[l]`, in lanes
+/// (canonical `q0` itself: the cost's first sample, as a stored rollout's).
+#[inline(always)]
+fn q0_lanes<L: Lane>(job: &Job<'_>, trajectories: &[usize; 8]) -> LaneState<L> {
+    std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[l]][i]))
+}
+
 /// Components `0..12` of a chunk's state: the model's native state.
 #[inline(always)]
 pub(super) fn head<L: Lane, const D: usize>(z: &[L; D]) -> LaneState<L> {
@@ -516,7 +560,7 @@ fn start<M: LaneModel, L: Shuffle, const D: usize>(
             Err(e) => out.stop(chunk_start + l, 0, e),
         }
     }
-    let q: LaneState<L> = std::array::from_fn(|i| L::from_fn(|l| job.q0[trajectories[l]][i]));
+    let q: LaneState<L> = q0_lanes(job, trajectories);
     let mut z = [L::splat(0.0); D];
     z[..12].copy_from_slice(&M::native_from_q(axes, &q));
     for r in 0..motor_rows {
@@ -635,5 +679,121 @@ impl<'a> TaskOutput<'a> {
                 }
             }
         }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::effects::Drag;
+    use crate::lanes::F64x4;
+    use crate::rollout::lane_models::{
+        EulerLagrangeLanes, NewtonEulerLanes, RevisedEulerLagrangeLanes,
+    };
+    use crate::sequence::EulerSequence;
+    use crate::test_common::{near_centre_state, random_vehicle_with};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The task forms each sample from the step's first stage (FSAL-like): rows 0..6 of a
+    /// lane model's derivative at `x` are exactly rows 6..12 of `q_from_native(x)`, bit for
+    /// bit, for every model, sequence and option, with and without the effects (drag on).
+    #[test]
+    fn stage_one_rates_are_the_sample_rates() {
+        fn check<M: LaneModel>(rng: &mut ChaCha8Rng) {
+            for seq in EulerSequence::ALL {
+                for (gyroscopic, rotor_acceleration) in [(true, false), (false, true)] {
+                    let options = ModelOptions {
+                        sequence: seq,
+                        gyroscopic,
+                        rotor_acceleration,
+                    };
+                    let axes = SequenceAxes::new(seq);
+                    for _ in 0..4 {
+                        let n = rng.random_range(3..9);
+                        let mut vehicle = random_vehicle_with(rng, n);
+                        vehicle.drag = Drag {
+                            linear: [0.1, 0.2, 0.3],
+                            parasitic: [0.01, 0.02, 0.03],
+                            rotor: [1e-4, 2e-4],
+                        };
+                        let body = vehicle.body().unwrap();
+                        let lanes = VehicleLanes::<F64x4>::new(|_| (&body, &vehicle));
+                        let fx = EffectLanes::<F64x4>::new(|_| &vehicle);
+                        let q: LaneState<F64x4> = {
+                            let qs: Vec<State> =
+                                (0..4).map(|_| near_centre_state(rng, seq)).collect();
+                            std::array::from_fn(|i| F64x4::from_fn(|l| qs[l][i]))
+                        };
+                        let x = M::native_from_q(&axes, &q);
+                        let trig = Trig::of([x[3], x[4], x[5]]);
+                        let speeds: Vec<F64x4> = (0..n)
+                            .map(|_| F64x4::from_fn(|_| rng.random_range(100.0..900.0)))
+                            .collect();
+                        let drive = RotorDrive::of(&mix(
+                            &lanes.rotors,
+                            |r| speeds[r],
+                            |_| F64x4::splat(0.0),
+                            rotor_acceleration,
+                        ));
+                        let converted = M::q_from_native(&axes, &x, &trig);
+                        for with_fx in [false, true] {
+                            let d = |fx_on: bool| {
+                                let effect = fx_on.then_some(&fx);
+                                let drive_fx = |fx: &EffectLanes<F64x4>, _: &mut [F64x4; 12]| {
+                                    let mut d = drive.drive();
+                                    fx.rotor_sums(|r| speeds[r], &mut d);
+                                    d.wind =
+                                        [F64x4::splat(1.5), F64x4::splat(-0.5), F64x4::splat(0.2)];
+                                    d
+                                };
+                                if fx_on {
+                                    stage_derivative::<M, F64x4, false, 12, true>(
+                                        &lanes,
+                                        &options,
+                                        &axes,
+                                        (0, &x),
+                                        &trig,
+                                        effect,
+                                        &drive,
+                                        drive_fx,
+                                    )
+                                } else {
+                                    stage_derivative::<M, F64x4, false, 12, false>(
+                                        &lanes,
+                                        &options,
+                                        &axes,
+                                        (0, &x),
+                                        &trig,
+                                        effect,
+                                        &drive,
+                                        drive_fx,
+                                    )
+                                }
+                            };
+                            let zd = d(with_fx);
+                            for i in 0..6 {
+                                let (a, b) = (zd[i].to_array(), converted[6 + i].to_array());
+                                for l in 0..4 {
+                                    assert_eq!(
+                                        a[l].to_bits(),
+                                        b[l].to_bits(),
+                                        "{seq} row {i} lane {l} effects {with_fx}"
+                                    );
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if !F64x4::supported() {
+            eprintln!("no AVX2 + FMA on this CPU: nothing to compare");
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        check::<NewtonEulerLanes>(&mut rng);
+        check::<EulerLagrangeLanes>(&mut rng);
+        check::<RevisedEulerLagrangeLanes>(&mut rng);
     }
 }
