@@ -641,19 +641,33 @@ pub(crate) fn mix<L: Lane>(
 ) -> Drive<L> {
     let mut d = Drive::zero();
     for i in 0..columns.len() {
-        let col = &columns[i];
-        let u = speed(i);
-        let w = u * u;
-        d.thrust = col.thrust.mul_add(w, d.thrust);
-        d.torque[0] = col.moment[0].mul_add(w, d.torque[0]);
-        d.torque[1] = col.moment[1].mul_add(w, d.torque[1]);
-        d.torque[2] = col.moment[2].mul_add(w, d.torque[2]);
-        d.spin = col.spin.mul_add(u, d.spin);
-        if with_rate {
-            d.spin_rate = col.spin.mul_add(rate(i), d.spin_rate);
-        }
+        columns[i].add_to(&mut d, speed(i), || rate(i), with_rate);
     }
     d
+}
+
+impl<L: Lane> RotorColumn<L> {
+    /// Adds this rotor at speed `u` to the sums of `d` ([`mix`]), and with `with_rate` its
+    /// acceleration `u_dot()` to `Omega_r_dot`: one rotor's term of every sum, written once for
+    /// [`mix`] and the fast kernels' motor pass (`rollout/lane_effects.rs`).
+    #[inline(always)]
+    pub(crate) fn add_to(
+        &self,
+        d: &mut Drive<L>,
+        u: L,
+        u_dot: impl FnOnce() -> L,
+        with_rate: bool,
+    ) {
+        let w = u * u;
+        d.thrust = self.thrust.mul_add(w, d.thrust);
+        d.torque[0] = self.moment[0].mul_add(w, d.torque[0]);
+        d.torque[1] = self.moment[1].mul_add(w, d.torque[1]);
+        d.torque[2] = self.moment[2].mul_add(w, d.torque[2]);
+        d.spin = self.spin.mul_add(u, d.spin);
+        if with_rate {
+            d.spin_rate = self.spin.mul_add(u_dot(), d.spin_rate);
+        }
+    }
 }
 
 /// Per rotor, what the rotor drag sums need: `r_i` and `S(r_i) D S(r_i)`.

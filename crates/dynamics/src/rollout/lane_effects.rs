@@ -203,15 +203,7 @@ impl<L: Lane> EffectLanes<L> {
             let u = speed(i);
             let u_dot = self.motor_rate(command(i), u);
             rate(i, u_dot);
-            let w = u * u;
-            d.thrust = col.thrust.mul_add(w, d.thrust);
-            d.torque[0] = col.moment[0].mul_add(w, d.torque[0]);
-            d.torque[1] = col.moment[1].mul_add(w, d.torque[1]);
-            d.torque[2] = col.moment[2].mul_add(w, d.torque[2]);
-            d.spin = col.spin.mul_add(u, d.spin);
-            if with_rate {
-                d.spin_rate = col.spin.mul_add(u_dot, d.spin_rate);
-            }
+            col.add_to(&mut d, u, || u_dot, with_rate);
             if self.any_rotor_drag {
                 self.add_rotor(i, u, &mut d, &mut q);
             }
