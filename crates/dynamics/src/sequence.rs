@@ -265,28 +265,6 @@ impl EulerSequence {
         self.w_matrix(eta).try_inverse()
     }
 
-    /// `eta_dot = W(eta)^-1 omega` (paper eq. 10) in closed form from the sines and cosines of
-    /// `eta1` and `eta2` (`W` does not depend on `eta3`; `t`'s third entries are not read), or
-    /// `None` where `W` is singular (`det W = 0`).
-    ///
-    /// With `W = [e_c, R_c^T e_b, R_c^T R_b^T e_a]` ([`EulerSequence::w_matrix`]), `R_c(eta1)`
-    /// times `omega = W eta_dot` reads `w = R_c omega = e_c eta1_dot + e_b eta2_dot + m eta3_dot`
-    /// with `m = R_b(eta2)^T e_a`, which has no `e_b` component. With `d` the axis other than
-    /// `b` and `c`: `eta2_dot = w_b`, `eta3_dot = w_d / m_d`, `eta1_dot = w_c - m_c eta3_dot`,
-    /// and `det W = m_d` (`+-cos eta2` for Tait-Bryan, `+-sin eta2` for proper Euler sequences).
-    #[inline]
-    pub fn eta_dot_trig(self, t: &Trig, omega: &Vector3<f64>) -> Option<Vector3<f64>> {
-        let [a, b, c] = self.axes();
-        let d = 3 - b - c;
-        let m = rotate(b, t.c[1], -t.s[1], unit(a));
-        if m[d] == 0.0 {
-            return None;
-        }
-        let w = rotate(c, t.c[0], t.s[0], *omega);
-        let eta3_dot = w[d] / m[d];
-        Some(Vector3::new(w[c] - m[c] * eta3_dot, w[b], eta3_dot))
-    }
-
     /// The signed singularity measure of the middle angle: `cos(eta2)` for Tait-Bryan sequences,
     /// `sin(eta2)` for proper Euler sequences. `W` is singular exactly where it is zero, and
     /// `|det W| = |singularity_measure|`.

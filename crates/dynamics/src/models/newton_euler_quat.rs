@@ -32,10 +32,9 @@
 //! ([`crate::control::euler_angles`]). Within [`SINGULAR_BAND`] rad of the singularity only one
 //! combination of `eta1` and `eta3` is defined by `R`: there `eta1` keeps the previous sample's
 //! value and `eta3` takes the rest, `R_a(eta3) = R R_c(eta1)^T R_b(eta2)^T`. The rates are
-//! `p_dot = R v` and `eta_dot = W(eta)^-1 omega` (in closed form,
-//! [`crate::EulerSequence::eta_dot_trig`]), which grow like `1 / distance` near the singularity
-//! (the Euler-angle rates really do); where `W` is not invertible in floating point (a sample
-//! exactly on the singularity, `det W = 0`) `eta_dot` is the minimum-norm solution of
+//! `p_dot = R v` and `eta_dot = W(eta)^-1 omega`, which grow like `1 / distance` near the
+//! singularity (the Euler-angle rates really do); where `W` is not invertible in floating point
+//! (a sample exactly on the singularity) `eta_dot` is the minimum-norm solution of
 //! `W eta_dot = omega` (pseudo-inverse). The native state, which the integrator uses, is not
 //! affected by any of this.
 
@@ -180,15 +179,15 @@ impl NewtonEulerQuat {
             let e3 = m[(k, j)].atan2(m[(j, j)]);
             eta[2] = e3 + std::f64::consts::TAU * ((hint[2] - e3) / std::f64::consts::TAU).round();
         }
-        // W^-1 omega in closed form (no general 3x3 inverse); exactly on the singularity the
-        // minimum-norm solution (pseudo-inverse).
         let trig = Trig::new(&eta);
-        let eta_dot = seq.eta_dot_trig(&trig, &omega).unwrap_or_else(|| {
-            seq.w_matrix_trig(&trig)
+        let w = seq.w_matrix_trig(&trig);
+        let eta_dot = match w.try_inverse() {
+            Some(w_inv) => w_inv * omega,
+            None => w
                 .pseudo_inverse(f64::EPSILON)
                 .map(|w_pinv| w_pinv * omega)
-                .unwrap_or_else(|_| Vector3::repeat(f64::NAN))
-        });
+                .unwrap_or_else(|_| Vector3::repeat(f64::NAN)),
+        };
         join(&p, &eta, &(r * v), &eta_dot)
     }
 
@@ -283,37 +282,6 @@ mod tests {
             ..ModelOptions::default()
         };
         NewtonEulerQuat::new(Vehicle::paper().body().unwrap(), options)
-    }
-
-    #[test]
-    fn closed_form_rates_are_w_inverse_times_omega() {
-        // Every sequence, angles on both sides of and near the singularity, both signs.
-        let omega = Vector3::new(0.7, -1.3, 2.1);
-        for seq in EulerSequence::ALL {
-            let singular = if seq.is_proper() {
-                0.0
-            } else {
-                std::f64::consts::FRAC_PI_2
-            };
-            for (k, eta2) in [0.3, -1.1, 2.5, singular + 1e-6, singular - 1e-3]
-                .into_iter()
-                .enumerate()
-            {
-                let eta = Vector3::new(0.4 - 0.5 * k as f64, eta2, 1.0 + k as f64);
-                let w = seq.w_matrix(&eta);
-                let expected = w.try_inverse().unwrap() * omega;
-                let got = seq.eta_dot_trig(&Trig::new(&eta), &omega).unwrap();
-                assert_relative_eq!(w * got, omega, epsilon = 1e-9);
-                assert_relative_eq!(got, expected, max_relative = 1e-9);
-            }
-            // Exactly singular in floating point: none (q_from_native then takes the
-            // pseudo-inverse).
-            let t = Trig {
-                c: [0.6, if seq.is_proper() { 1.0 } else { 0.0 }, 1.0],
-                s: [0.8, if seq.is_proper() { 0.0 } else { 1.0 }, 0.0],
-            };
-            assert!(seq.eta_dot_trig(&t, &omega).is_none(), "{seq}");
-        }
     }
 
     #[test]
