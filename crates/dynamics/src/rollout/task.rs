@@ -749,28 +749,25 @@ mod tests {
                                         [F64x4::splat(1.5), F64x4::splat(-0.5), F64x4::splat(0.2)];
                                     d
                                 };
+                                // The same call for both values of the `FX` const parameter.
+                                macro_rules! stage {
+                                    ($fx:literal) => {
+                                        stage_derivative::<M, F64x4, false, 12, $fx>(
+                                            &lanes,
+                                            &options,
+                                            &axes,
+                                            (0, &x),
+                                            &trig,
+                                            effect,
+                                            &drive,
+                                            drive_fx,
+                                        )
+                                    };
+                                }
                                 if fx_on {
-                                    stage_derivative::<M, F64x4, false, 12, true>(
-                                        &lanes,
-                                        &options,
-                                        &axes,
-                                        (0, &x),
-                                        &trig,
-                                        effect,
-                                        &drive,
-                                        drive_fx,
-                                    )
+                                    stage!(true)
                                 } else {
-                                    stage_derivative::<M, F64x4, false, 12, false>(
-                                        &lanes,
-                                        &options,
-                                        &axes,
-                                        (0, &x),
-                                        &trig,
-                                        effect,
-                                        &drive,
-                                        drive_fx,
-                                    )
+                                    stage!(false)
                                 }
                             };
                             let zd = d(with_fx);
