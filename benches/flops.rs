@@ -20,7 +20,8 @@ fn main() {
     // runs once per distinct node and step for a whole task of trajectories; per trajectory, 3
     // times a step under ode4) and the conversion of a stored sample to q (none with
     // record='final'), listed apart; the singularity and finiteness checks are not counted.
-    for m in flop_counts() {
+    let counts = flop_counts();
+    for m in &counts {
         let rhs = m.derivative;
         println!(
             "{:<6} {:>10} {:>10} {:>10} {:>10} {:>10}   (rhs: {} add, {} mul, {} fma, {} div; {} other)",
@@ -35,6 +36,34 @@ fn main() {
             rhs.fma,
             rhs.div,
             rhs.other
+        );
+    }
+    // Issue 10's cost goal: the effects kernel (benches/effects_cost.py's vehicle: first-order
+    // motors, linear, parasitic and rotor drag, wind) per stage and per step, against the ideal.
+    println!();
+    println!("With every effect on (16-row state [x, u], motor pass per chunk and stage):");
+    println!(
+        "{:<6} {:>12} {:>12} {:>10} {:>14}",
+        "model", "motor pass", "rhs + drag", "RK4 step", "step / ideal"
+    );
+    for m in &counts {
+        let (d, r) = (m.effects_drive, m.effects_derivative);
+        println!(
+            "{:<6} {:>12} {:>12} {:>10} {:>13.2}x   (motor pass: {} add, {} mul, {} fma, {} other; rhs: {} add, {} mul, {} fma, {} div, {} other)",
+            m.model.name(),
+            d.flops(),
+            r.flops(),
+            m.effects_rk4_step,
+            m.effects_rk4_step as f64 / m.rk4_step as f64,
+            d.add,
+            d.mul,
+            d.fma,
+            d.other,
+            r.add,
+            r.mul,
+            r.fma,
+            r.div,
+            r.other
         );
     }
 }

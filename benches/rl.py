@@ -4,8 +4,8 @@
 
 fastrotor: ``fastrotor.envs.HoverVectorEnv`` (``ne-quat``, ``ode3``, dt = 10 ms, rotor-speed
 actions) at B in {1, 64, 1024, 8192}, every vehicle in one Rust call per step; env steps/s is
-``B x steps / wall time`` including the observation, reward and autoreset work in NumPy, best
-of a few repeats. Peers, side by side in the same run where they import: gym-pybullet-drones'
+``B x steps / wall time`` including the action mapping, observation, reward and flags (the Rust
+env kernel) and the autoreset (NumPy, for the reset rows), best of a few repeats. Peers, side by side in the same run where they import: gym-pybullet-drones'
 ``HoverAviary`` (one vehicle per env: its rate at B = 1 is its rate at any B, B envs being B
 processes or B sequential steps) and crazyflow's batched ``DroneReachPos-v0`` (JAX on the CPU,
 through gymnasium's ``JaxToNumpy`` wrapper so that both take and return NumPy arrays, as a
@@ -13,8 +13,9 @@ NumPy policy would; its step is compiled before timing and each timed step waits
 result) at every B; a peer that does not import is skipped with a message saying why. The
 table prints fastrotor's rate over each peer's at each B (issue 12's goal at B = 1024: at least
 10x crazyflow, 100x gym-pybullet-drones). ``--parts`` also prints where an env step's time
-goes at B = 1024 (wall time per step: the stepper's Rust call, the action mapping, the autoreset,
-the observation, reward and termination, the rest of ``step``).
+goes at B = 1024 (wall time per step: the stepper's Rust call, the kernel's action mapping, the
+autoreset of the ended rows, the frame readout, the kernel's observation, reward and flags, the
+rest of ``step``).
 """
 
 from __future__ import annotations
@@ -64,7 +65,10 @@ def fastrotor_rate(batch: int, steps: int, repeats: int) -> float:
 
 def fastrotor_parts(batch: int, steps: int) -> dict[str, float]:
     """Wall time (us) per env step of each part of ``HoverVectorEnv.step`` (the same calls in
-    the same order as ``step``, each timed)."""
+    the same order as ``step``, each timed): the stepper's Rust call, the rest of ``advance``
+    (the kernel's action mapping, the motor readout, the step counter), the autoreset (NumPy,
+    reset rows only), the frame readout, the kernel's evaluation (observation, reward, flags;
+    the rest of ``observe``) and the rest of ``step``."""
     from fastrotor.envs import HoverVectorEnv
 
     env = HoverVectorEnv(batch)
@@ -72,38 +76,45 @@ def fastrotor_parts(batch: int, steps: int) -> dict[str, float]:
     e = env.engine
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (steps, batch, env.engine.action_size)).astype(np.float32)
-    part = dict.fromkeys(("stepper", "actions", "autoreset", "observe", "outcome", "rest"), 0.0)
-    stepper_step = e.stepper.step
-
-    def timed(*args: Any) -> None:
-        t0 = time.perf_counter()
-        stepper_step(*args)
-        part["stepper"] += time.perf_counter() - t0
-
-    e.stepper.step = timed  # type: ignore[method-assign,assignment]
+    part = dict.fromkeys(("stepper", "actions", "autoreset", "frame", "evaluate", "rest"), 0.0)
     clock = time.perf_counter
+
+    def timed(name: str, call: Callable[..., Any]) -> Callable[..., Any]:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            out = call(*args, **kwargs)
+            part[name] += clock() - t0
+            return out
+
+        return run
+
+    e.stepper.step = timed("stepper", e.stepper.step)  # type: ignore[method-assign]
+    e.read_frame = timed("frame", e.read_frame)  # type: ignore[method-assign]
+    resets = 0
     for k in range(steps):
         t0 = clock()
         e.advance(actions[k])
         t1 = clock()
         done = env._autoreset
-        if done.any():
+        resetting = bool(done.any())
+        if resetting:
             e.reset(done, env.np_random)
+            resets += int(done.sum())
         t2 = clock()
-        e.observe()
+        e.observe(done if resetting else None)
         t3 = clock()
         reward, terminated, truncated = e.outcome()
-        t4 = clock()
-        reward[done], terminated[done], truncated[done] = 0.0, False, False
         env._autoreset = terminated | truncated
-        t5 = clock()
+        t4 = clock()
         part["actions"] += t1 - t0
         part["autoreset"] += t2 - t1
-        part["observe"] += t3 - t2
-        part["outcome"] += t4 - t3
-        part["rest"] += t5 - t4
+        part["evaluate"] += t3 - t2
+        part["rest"] += t4 - t3
     part["actions"] -= part["stepper"]
-    return {name: 1e6 * total / steps for name, total in part.items()}
+    part["evaluate"] -= part["frame"]
+    out = {name: 1e6 * total / steps for name, total in part.items()}
+    out["reset rows per step"] = resets / steps
+    return out
 
 
 def pybullet_drones_rate(steps: int) -> float:
@@ -167,8 +178,9 @@ def main() -> None:
     if args.parts:
         parts = fastrotor_parts(1024, 100 if args.quick else 400)
         report["fastrotor_parts_us"] = parts
+        rows = parts.pop("reset rows per step")
         print("\n  B = 1024, us per env step: " + ", ".join(f"{k} {v:.0f}" for k, v in parts.items()))
-        print(f"  (total {sum(parts.values()):.0f} us)")
+        print(f"  (total {sum(parts.values()):.0f} us; {rows:.1f} rows reset per step)")
     print("\npeers (env steps/s; fastrotor's rate over the peer's in brackets):")
     peers: dict[str, Callable[[int], float]] = {
         "gym-pybullet-drones HoverAviary": lambda batch: pybullet_drones_rate(500),

@@ -2,7 +2,7 @@
 # (the bad-input table passes values of the wrong type on purpose)
 """The tracking controller's Python face (`fastrotor.control`): one smoke test per binding
 (the physics is tested in Rust), the session for Python-stepped plants, references, bad inputs
-and the MuJoCo closed loop. The experiment of ``fastrotor control`` is in test_experiments.py.
+and the MuJoCo closed loop. The experiment of ``fastrotor control`` is in test_experiments.py and test_experiment_runs.py.
 
 Reference values come from closed forms written here (the N-E inversion, the allocation
 matrix), never from the controller itself.

@@ -223,18 +223,21 @@ def test_each_step_matches_the_documented_observation_reward_and_termination(cls
     assert seen_end > 0 and seen_reset > 0  # the checks covered ends and autoresets
 
 
-@pytest.mark.parametrize("sequence", fr.kinematics.SEQUENCES)
-def test_the_observed_attitude_is_r_and_w_of_every_sequence(sequence):
-    from fastrotor.envs.core import _attitude
-
+@pytest.mark.parametrize("model", fr.ALL_MODELS)
+def test_the_observed_attitude_is_r_and_w_of_q_for_every_model(model):
+    env = envs.HoverVectorEnv(50, model=model, max_tilt=3.1, max_episode_steps=1000)
+    env.reset(seed=0)
     rng = np.random.default_rng(0)
-    eta, eta_dot = rng.uniform(-3, 3, (50, 3)), rng.uniform(-2, 2, (50, 3))
-    out = np.empty((50, 12))
-    _attitude(sequence, np.cos(eta.T), np.sin(eta.T), eta_dot, out)
-    r = fr.kinematics.rotation_matrix(eta, sequence).reshape(-1, 9)
-    omega = np.einsum("bij,bj->bi", fr.kinematics.w_matrix(eta, sequence), eta_dot)
-    np.testing.assert_allclose(out[:, :9], r, atol=1e-14)
-    np.testing.assert_allclose(out[:, 9:], omega, atol=1e-14)
+    for _ in range(30):  # random rotor speeds: tumbling attitudes, large rates
+        obs = env.step(rng.uniform(-1, 1, (50, 4)).astype(np.float32))[0]
+    q = env.engine.q
+    ok = np.isfinite(q).all(axis=1)
+    assert ok.sum() > 40
+    r = fr.kinematics.rotation_matrix(q[ok, 3:6], env.engine.sequence).reshape(-1, 9)
+    omega = np.einsum("bij,bj->bi", fr.kinematics.w_matrix(q[ok, 3:6], env.engine.sequence), q[ok, 9:12])
+    assert np.abs(r[:, 8]).min() < 0.9  # tilted well away from level
+    np.testing.assert_allclose(obs[ok, 6:15], r, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(obs[ok, 15:18], np.clip(omega, -100, 100), rtol=1e-6, atol=1e-6)
 
 
 def test_a_stopped_trajectory_terminates_with_a_finite_observation():
@@ -277,3 +280,222 @@ def test_an_autoreset_redraws_only_the_reset_vehicles():
     alloc = e.a0.copy()
     alloc[:3] *= e.fleet.k_thrust[2] / k0
     np.testing.assert_allclose(e.alloc_pinv[2], np.linalg.pinv(alloc), rtol=1e-12)
+
+
+# -- the Rust env kernel against an independent NumPy evaluation of the module docs ----------
+
+_HELIX = (1.5, 0.5, 2.0, 0.1)
+
+
+def _reference(task, t, phase):
+    if task == "hover":
+        return np.tile([0.0, 0.0, 2.0], (t.size, 1)), np.zeros((t.size, 3))
+    r, w, h, c = _HELIX
+    ang = w * t + phase
+    p = np.stack([r * np.cos(ang), r * np.sin(ang), h + c * t], axis=1)
+    v = np.stack([-r * w * np.sin(ang), r * w * np.cos(ang), np.full_like(t, c)], axis=1)
+    return p, v
+
+
+class _Vehicles:
+    """Each environment's vehicle-derived values from its fleet row (independently of the
+    engine: the vehicle rebuilt with the row's fields, its own allocation matrix)."""
+
+    def __init__(self, engine):
+        f, base = engine.fleet, engine.base
+        self.fleet = f  # a new object whenever a reset redraws vehicles
+        self.mass, self.gravity = f.mass.copy(), f.gravity.copy()
+        self.k_thrust, self.k_drag = f.k_thrust.copy(), f.k_drag.copy()
+        self.inertia = np.array(f.inertia, dtype=float)
+        n = base.n_rotors
+        self.hover = np.sqrt(self.mass * self.gravity / (n * self.k_thrust))
+        self.pinv = np.stack(
+            [
+                np.linalg.pinv(base.replace(k_thrust=float(k), k_drag=float(d)).allocation_matrix)
+                for k, d in zip(self.k_thrust, self.k_drag)
+            ]
+        )
+
+
+def _documented_speeds(mode, vehicles, a, omega):
+    """The module docs' rotor speeds of the actions ``a`` at the body rates ``omega``."""
+    a = np.clip(a.astype(float), -1, 1)
+    if mode == "rotor_speeds":
+        return vehicles.hover[:, None] * (1 + 0.5 * a)
+    j = vehicles.inertia
+    moment = np.einsum("bij,bj->bi", j, 15 * (4 * a[:, 1:4] - omega))
+    moment += np.cross(omega, np.einsum("bij,bj->bi", j, omega))
+    wrench = np.concatenate([(vehicles.mass * vehicles.gravity * (1 + a[:, 0]))[:, None], moment], axis=1)
+    squared = np.einsum("bij,bj->bi", vehicles.pinv, wrench)
+    return np.sqrt(np.clip(squared, 0, (2 * vehicles.hover[:, None]) ** 2))
+
+
+def _documented_state(stepper, sequence):
+    """``p, v, R, omega`` of the stepper's ``q`` (R(eta), W(eta) eta_dot), a stopped row read
+    at rest at the origin, level; and which rows stopped."""
+    q = stepper.q
+    stopped = ~np.isfinite(q).all(axis=1)
+    q = np.where(stopped[:, None], 0.0, q)
+    r = fr.kinematics.rotation_matrix(q[:, 3:6], sequence).reshape(-1, 9)
+    omega = np.einsum("bij,bj->bi", fr.kinematics.w_matrix(q[:, 3:6], sequence), q[:, 9:12])
+    return q[:, 0:3], q[:, 6:9], r, omega, stopped
+
+
+KERNEL_CASES = [
+    ("hover", "rotor_speeds", "ne-quat", None, {}),
+    ("track", "ctbr", "ne-quat", None, {"mass": 0.2, "inertia": 0.2, "k_thrust": 0.1, "k_drag": 0.2}),
+    ("hover", "ctbr", "el", None, {}),
+    ("track", "rotor_speeds", "ne", None, {"mass": 0.2}),
+    ("hover", "rotor_speeds", "ne-quat", "crazyflie", {"motor_time_constant": 0.3, "k_thrust": 0.1}),
+    ("track", "ctbr", "ne-quat", "crazyflie", {"inertia": 0.1}),
+]
+
+
+@pytest.mark.parametrize(("task", "mode", "model", "preset", "randomize"), KERNEL_CASES)
+def test_the_kernel_is_the_documented_step_over_many_steps_ends_and_autoresets(task, mode, model, preset, randomize):
+    cls = envs.HoverVectorEnv if task == "hover" else envs.TrackVectorEnv
+    kw = {"vehicle": fr.Vehicle.preset(preset), "dt": 0.004, "control_every": 2} if preset else {}
+    b, limit = 40, 100
+    env = cls(b, action_mode=mode, model=model, max_episode_steps=limit, randomize=randomize, **kw)
+    e = env.engine
+    env.reset(seed=11)
+    step_time = e.control_every * e.sim.dt
+    rng = np.random.default_rng(5)
+    steps = np.zeros(b, dtype=np.int64)
+    ending = np.zeros(b, dtype=bool)
+    seen = dict.fromkeys(("terminated", "truncated", "reset", "tilt", "box", "ground"), 0)
+    after = _Vehicles(e)
+    for _ in range(170):
+        before = after if after.fleet is e.fleet else _Vehicles(e)
+        omega_before = _documented_state(e.stepper, e.sequence)[3]
+        # Rows 0-9 random, 10-19 rolling (ctbr) or random, 20-29 falling, 30-39 gentle (they
+        # reach the time limit): every kind of end within the test's steps.
+        a = rng.uniform(-1.6, 1.6, env.action_space.shape)
+        a[20:] *= 0.05
+        if mode == "ctbr":
+            a[10:20, 1] = 1.5
+            a[20:30, 0] -= 1.0  # no thrust, level
+        else:
+            a[20:30] -= 1.0  # a quarter of the weight
+        a = a.astype(rng.choice([np.float32, np.float64]))
+        obs, reward, terminated, truncated, _ = env.step(a)
+        # The action mapping, from the state before the step and the vehicles before any reset.
+        # (Squared: a speed near 0 is the root of a sum that cancels.)
+        speeds_doc = _documented_speeds(mode, before, a, omega_before)
+        np.testing.assert_allclose(e._speeds**2, speeds_doc**2, rtol=1e-12, atol=1e-12 * before.hover.max() ** 2)
+        steps = np.where(ending, 0, steps + 1)
+        np.testing.assert_array_equal(e.steps, steps)
+        after = before if before.fleet is e.fleet else _Vehicles(e)
+        p, v, r, omega, stopped = _documented_state(e.stepper, e.sequence)
+        p_ref, v_ref = _reference(task, steps * step_time, e.phase)
+        e_p, e_v = p - p_ref, v - v_ref
+        last = np.where(ending[:, None], 0.0, np.clip(a.astype(float), -1, 1))
+        parts = [e_p, e_v, r, omega, last]
+        if e.motor:
+            parts.append(np.nan_to_num(e.stepper.rotor_speeds / after.hover[:, None] - 1))
+        obs_doc = np.clip(np.concatenate(parts, axis=1), -100, 100).astype(np.float32)
+        np.testing.assert_allclose(obs, obs_doc, rtol=1e-6, atol=1e-6)
+        cost = (
+            np.linalg.norm(e_p, axis=1)
+            + 0.1 * np.linalg.norm(e_v, axis=1)
+            + 0.05 * np.linalg.norm(omega, axis=1)
+            + 0.01 * np.sum(last**2, axis=1)
+        )
+        ground, box, tilt = p[:, 2] < 0, np.abs(e_p).max(axis=1) > 3.0, r[:, 8] < np.cos(1.2)
+        terminated_doc = (stopped | ground | box | tilt) & ~ending
+        np.testing.assert_allclose(reward, np.where(ending, 0.0, np.exp(-cost)), rtol=1e-12, atol=0)
+        np.testing.assert_array_equal(terminated, terminated_doc)
+        np.testing.assert_array_equal(truncated, (steps >= limit) & ~terminated_doc & ~ending)
+        assert obs.dtype == np.float32 and reward.dtype == np.float64 and terminated.dtype == np.bool_
+        live = ~ending
+        seen["terminated"] += int(terminated.sum())
+        seen["truncated"] += int(truncated.sum())
+        seen["reset"] += int(ending.sum())
+        seen["tilt"] += int((tilt & live).sum())
+        seen["box"] += int((box & live).sum())
+        seen["ground"] += int((ground & live).sum())
+        ending = terminated | truncated
+    # The steps covered ends of each kind that random actions reach and autoresets.
+    assert seen["terminated"] > 0 and seen["truncated"] > 0 and seen["reset"] > 0, seen
+    assert seen["tilt"] > 0 and seen["box"] + seen["ground"] > 0, seen
+
+
+def test_the_kernel_refuses_bad_input_naming_the_argument():
+    env = envs.TrackVectorEnv(3, action_mode="ctbr", vehicle=CRAZYFLIE, dt=0.002)
+    env.reset(seed=0)
+    e, k = env.engine, env.engine.kernel
+    assert (k.action_size, k.obs_size, k.n_rotors) == (4, 26, 4)
+    good = {
+        "actions": np.zeros((3, 4), np.float32),
+        "frame": e.frame,
+        "hover": e.hover,
+        "weight": e.weight,
+        "inertia": e.inertia,
+        "alloc_pinv": e.alloc_pinv,
+        "applied": np.zeros((3, 4)),
+        "speeds": np.zeros((3, 4)),
+    }
+    k.actions(*good.values())
+    bad_actions = np.zeros((3, 4))
+    bad_actions[2, 1] = np.inf
+    for name, value in [
+        ("actions", np.zeros((2, 4), np.float32)),
+        ("actions", np.zeros((3, 4), np.int64)),
+        ("actions", bad_actions),
+        ("frame", e.frame[:, :12]),
+        ("frame", e.frame.astype(np.float32)),
+        ("hover", e.hover[:, None]),
+        ("weight", e.weight[:2]),
+        ("inertia", e.inertia.reshape(3, 9)),
+        ("alloc_pinv", e.alloc_pinv[:, :3]),
+        ("applied", np.zeros((3, 4))[:, ::-1]),
+        ("speeds", np.zeros((3, 4), np.float32)),
+        ("speeds", "fast"),
+    ]:
+        args = dict(good, **{name: value})
+        with pytest.raises(ValueError, match=name):
+            k.actions(*args.values())
+    with pytest.raises(ValueError, match=r"actions.*inf at row 2, column 1"):
+        k.actions(*dict(good, actions=bad_actions).values())
+    read_only = np.zeros((3, 4))
+    read_only.flags.writeable = False
+    with pytest.raises(ValueError, match="applied"):
+        k.actions(*dict(good, applied=read_only).values())
+    outputs = {
+        "obs": np.zeros((3, 26), np.float32),
+        "reward": np.zeros(3),
+        "terminated": np.zeros(3, bool),
+        "truncated": np.zeros(3, bool),
+    }
+    inputs = {
+        "frame": e.frame,
+        "hover": e.hover,
+        "rotor_speeds": e.rotor_speeds,
+        "last_action": e.last_action,
+        "steps": e.steps,
+        "phase": e.phase,
+        "resetting": None,
+    }
+    k.evaluate(*inputs.values(), *outputs.values())
+    for name, value in [
+        ("rotor_speeds", None),
+        ("last_action", e.last_action[:, :3]),
+        ("steps", e.steps.astype(np.int32)),
+        ("phase", None),
+        ("resetting", np.zeros(3)),
+        ("obs", np.zeros((3, 26))),
+        ("obs", np.zeros((3, 22), np.float32)),
+        ("reward", np.zeros(4)),
+        ("terminated", np.zeros(3, np.uint8)),
+    ]:
+        ins = dict(inputs, **{name: value}) if name in inputs else inputs
+        outs = dict(outputs, **{name: value}) if name in outputs else outputs
+        with pytest.raises(ValueError, match=name):
+            k.evaluate(*ins.values(), *outs.values())
+    # The environments' own argument checks reach the kernel's.
+    with pytest.raises(ValueError, match="max_tilt"):
+        envs.HoverVectorEnv(2, max_tilt=4.0)
+    with pytest.raises(ValueError, match="actions"):
+        env.step([["a", "b", "c", "d"]] * 3)
+    with pytest.raises(ValueError, match="actions"):
+        env.step(np.full((3, 4), np.nan))

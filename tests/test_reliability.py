@@ -119,7 +119,10 @@ LONG_CALLS = {
 def test_ctrl_c_interrupts_long_calls_within_a_second(name):
     code = PRELUDE + textwrap.dedent(
         f"""
-        import time, sys
+        import signal, sys, time
+        # Python installs its SIGINT handler only where SIGINT is not ignored at start, and a
+        # shell ignores it for the commands it starts in the background (`pytest ... &`).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         print("START", flush=True)
         tic = time.perf_counter()
         try:

@@ -1,6 +1,5 @@
 """fastrotor.Stepper: bit-identical to the rollout of its kernel under the same held inputs
-(reference: every model, B in {1, 5, 64}; the fast lanes: every Euler-angle model, B in
-{1, 5, 64, 300}; with first-order motors, drag and wind: every model, three schemes, B in
+(reference: every model, B in {1, 5, 64}; the fast lanes: every model, B in {1, 5, 64, 300}; with first-order motors, drag and wind: every model, three schemes, B in
 {1, 7, 64}, q and motor speeds), out= variants, resets, statuses, threads and bad input."""
 
 from __future__ import annotations
@@ -34,7 +33,7 @@ def test_stepper_equals_the_reference_rollout_bit_for_bit(model, batch):
     _bit_identical(fr.Simulator(PAPER, model=model, scheme="ode3", dt=0.01, kernel="reference"), batch)
 
 
-@pytest.mark.parametrize("model", fr.MODELS)
+@pytest.mark.parametrize("model", fr.ALL_MODELS)
 @pytest.mark.parametrize("batch", [1, 5, 64, 300])
 @pytest.mark.parametrize("scheme", ["ode3", "ode4"])
 def test_lane_stepper_equals_the_default_rollout_bit_for_bit(model, batch, scheme):
@@ -198,9 +197,6 @@ MOTOR = _motor_vehicle()
 @pytest.mark.parametrize("batch", [1, 7, 64])
 @pytest.mark.parametrize("kernel", ["auto", "reference"])
 def test_stepper_with_motors_drag_and_wind_equals_the_rollout_bit_for_bit(model, scheme, batch, kernel):
-    # ne-quat's stepper runs on the reference path: it equals the reference rollout.
-    if model == "ne-quat":
-        kernel = "reference"
     sim = fr.Simulator(MOTOR, model=model, scheme=scheme, dt=0.01, kernel=kernel)
     rng = np.random.default_rng(batch)
     q0 = _q0(batch)
@@ -225,8 +221,7 @@ def test_stepper_with_motors_drag_and_wind_equals_the_rollout_bit_for_bit(model,
 
 @pytest.mark.parametrize("model", ["ne", "ne-quat"])
 def test_the_default_rotor_speeds0_is_the_first_command_clamped(model):
-    kernel = "reference" if model == "ne-quat" else "auto"
-    sim = fr.Simulator(MOTOR, model=model, dt=0.01, kernel=kernel)
+    sim = fr.Simulator(MOTOR, model=model, dt=0.01)
     q0 = _q0(3)
     row = _speeds(0, 3)
     row[0, 0] = 2.0 * HOVER  # above speed_max: clamped
@@ -293,3 +288,197 @@ def test_bad_motor_input_is_refused_naming_the_argument():
         st.reset(np.array([True, False]), np.zeros(12), vehicles=[PAPER, PAPER])
     with pytest.raises(ValueError, match=r"rotor_speeds"):
         _ = fr.Simulator(PAPER).stepper(np.zeros((2, 12))).rotor_speeds
+
+
+def _frame_from_q(q: np.ndarray, sequence: str) -> np.ndarray:
+    """The frame rows (B, 18) from canonical q through fastrotor.kinematics."""
+    eta, eta_dot = q[:, 3:6], q[:, 9:12]
+    r = fr.kinematics.rotation_matrix(eta, sequence)
+    omega = np.einsum("bij,bj->bi", fr.kinematics.w_matrix(eta, sequence), eta_dot)
+    return np.concatenate([q[:, :3], q[:, 6:9], r.reshape(-1, 9), omega], axis=1)
+
+
+@pytest.mark.parametrize("model", fr.ALL_MODELS)
+@pytest.mark.parametrize("sequence", ["zyx", "xyz", "zxz", "yxy"])
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+@pytest.mark.parametrize("batch", [1, 9])
+def test_frame_equals_the_kinematics_of_q(model, sequence, kernel, batch):
+    sim = fr.Simulator(PAPER, model=model, sequence=sequence, scheme="ode3", dt=0.01, kernel=kernel)
+    q0 = _q0(batch)
+    if sequence in ("zxz", "yxy"):
+        q0[:, 4] += 1.2  # away from the proper sequences' singularity at eta2 = 0
+    st = sim.stepper(q0)
+    out = np.full((batch, 18), -7.0)
+    for c in range(3):
+        assert st.frame(out) is out
+        f = st.frame()
+        np.testing.assert_array_equal(f, out)
+        assert f.shape == (batch, 18) and f.dtype == np.float64
+        want = _frame_from_q(st.q, sequence)
+        np.testing.assert_allclose(f, want, rtol=1e-12, atol=1e-12)
+        r = f[:, 6:15].reshape(-1, 3, 3)
+        np.testing.assert_allclose(r @ r.transpose(0, 2, 1), np.broadcast_to(np.eye(3), r.shape), atol=1e-14)
+        st.step(_speeds(c, batch), 5)
+
+
+def test_ne_quat_frame_through_pitch_90_deg():
+    """Pitching up through eta2 = pi/2 (zyx): the frame stays finite and orthonormal at every
+    step, equals the kinematics of q wherever W is well conditioned, and its body rates are
+    continuous (read from the quaternion state, never through W^-1)."""
+    for kernel in ("auto", "reference"):
+        q0 = np.zeros((2, 12))
+        q0[:, 4], q0[:, 10] = 1.4, 1.0
+        q0[1, 9] = 0.3
+        st = fr.Simulator(PAPER, model="ne-quat", dt=0.01, kernel=kernel).stepper(q0)
+        u = np.full((2, 4), HOVER)
+        previous = st.frame()
+        crossed = False
+        for _ in range(60):
+            st.step(u)
+            f, q = st.frame(), st.q
+            assert np.isfinite(f).all()
+            r = f[:, 6:15].reshape(-1, 3, 3)
+            np.testing.assert_allclose(r @ r.transpose(0, 2, 1), np.broadcast_to(np.eye(3), r.shape), atol=1e-14)
+            np.testing.assert_allclose(r, fr.kinematics.rotation_matrix(q[:, 3:6], "zyx"), atol=1e-12)
+            np.testing.assert_array_equal(f[:, :3], q[:, :3])
+            np.testing.assert_allclose(f[:, 3:6], q[:, 6:9], rtol=1e-13, atol=1e-13)
+            # Body rates: smooth through the singularity (a step of 0.01 s changes them little).
+            assert np.abs(f[:, 15:] - previous[:, 15:]).max() < 0.05
+            if np.abs(np.cos(q[:, 4])).min() > 1e-2:
+                np.testing.assert_allclose(f, _frame_from_q(q, "zyx"), rtol=1e-9, atol=1e-9)
+            # The pure pitch-up (row 0) continues eta2 past pi/2; row 1 (with a roll rate)
+            # passes beside the singularity, where its angles swing fast: its frame stays smooth.
+            crossed |= bool(q[0, 4] > np.pi / 2 + 0.2)
+            previous = f
+        assert crossed and (st.status == fr.Stepper.OK).all()
+
+
+def test_frame_rows_of_stopped_trajectories_are_nan_and_out_is_checked():
+    q0 = np.zeros((2, 12))
+    q0[1, 4], q0[1, 10] = 1.5, 3.0
+    st = fr.Simulator(PAPER, model="ne").stepper(q0)
+    st.step(np.full((2, 4), HOVER), 10)
+    f = st.frame()
+    assert np.isnan(f[1]).all() and np.isfinite(f[0]).all()
+    with pytest.raises(ValueError, match=r"out.*\(2, 18\)"):
+        st.frame(np.empty((2, 12)))
+    with pytest.raises(ValueError, match="out"):
+        st.frame(np.empty((2, 18), dtype=np.float32))
+    with pytest.raises(ValueError, match="out"):
+        st.frame(np.empty((18, 2)).T)
+    with pytest.raises(TypeError, match="out"):
+        st.frame([[0.0] * 18] * 2)
+    ro = np.empty((2, 18))
+    ro.flags.writeable = False
+    with pytest.raises(ValueError, match="out"):
+        st.frame(ro)
+
+
+@pytest.mark.parametrize("model", fr.ALL_MODELS)
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+def test_frame_with_motors_drag_wind_and_a_vehicle_batch(model, kernel):
+    sim = fr.Simulator(MOTOR, model=model, dt=0.01, kernel=kernel)
+    vehicles = fr.VehicleBatch.around(MOTOR, 7, mass=np.linspace(0.8, 1.2, 7) * MOTOR.mass)
+    st = sim.stepper(_q0(7), vehicles=vehicles, wind=np.array([1.0, -0.5, 0.2]))
+    for c in range(3):
+        st.step(_speeds(c, 7), 4)
+        np.testing.assert_allclose(st.frame(), _frame_from_q(st.q, "zyx"), rtol=1e-12, atol=1e-12)
+
+
+def _tumble(batch: int) -> np.ndarray:
+    """Pitching up through eta2 = pi/2 with roll and yaw rates (ne-quat's continued angles)."""
+    q0 = _q0(batch)
+    q0[:, 4] = 1.3 + 0.02 * np.arange(batch)
+    q0[:, 10] = 1.5
+    q0[::3, 9] = q0[::3, 11] = 0.0  # pure pitch-ups
+    return q0
+
+
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+@pytest.mark.parametrize("every", [1, 2, 5, 10])
+def test_ne_quat_q_read_every_k_steps_equals_the_rollout_bit_for_bit(kernel, every):
+    """ne-quat converts to Euler angles only when q is read, continuing the angles from the
+    last read. The documented guarantee: a read equals the rollout's sample (continued at every
+    step) bit for bit as long as, at this read and every earlier one, the rollout's angles moved
+    by less than pi / sqrt(2) rad (Euclidean) since the previous read (q0 for the first). Here
+    pitch-ups through 90 deg, some with roll and yaw rates (whose angles swing by pi within a
+    few steps beside the singularity); past a read that breaks the bound the attitude is still
+    the rollout's."""
+    batch, steps = 9, 60
+    sim = fr.Simulator(PAPER, model="ne-quat", scheme="ode3", dt=0.01, kernel=kernel)
+    q0 = _tumble(batch)
+    u = _speeds(0, batch)
+    want = sim.rollout(q0, np.repeat(u[:, None, :], steps, axis=1))
+    st = sim.stepper(q0)
+    assert st.kernel == ("reference" if kernel == "reference" else sim.kernel)
+    on_branch = np.ones(batch, dtype=bool)
+    for j in range(steps // every):
+        st.step(u, every)
+        k = (j + 1) * every
+        moved = np.linalg.norm(want[:, k, 3:6] - want[:, k - every, 3:6], axis=1)
+        on_branch &= moved < np.pi / np.sqrt(2)
+        got = st.q
+        np.testing.assert_array_equal(got[on_branch], want[on_branch, k])
+        np.testing.assert_allclose(
+            fr.kinematics.rotation_matrix(got[:, 3:6]), fr.kinematics.rotation_matrix(want[:, k, 3:6]), atol=1e-9
+        )
+    # The pure pitch-ups (rows 0, 3, 6) stay on the branch and pass the vertical; read every
+    # step or two, every trajectory does.
+    assert on_branch[::3].all() and (want[::3, -1, 4] > np.pi / 2 + 0.3).all()
+    assert on_branch.all() or every > 2
+    assert (np.abs(want[:, :, 4] - np.pi / 2).min(axis=1) < 0.1).all()
+
+
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+def test_ne_quat_q_read_rarely_is_continued_from_the_last_read(kernel):
+    """Spinning about z at 40 rad/s and read every 20 steps (8 rad of yaw between reads), the
+    continued yaw is the copy nearest the last read's, not the rollout's (continued at every
+    step): they differ by a multiple of 2 pi, the attitude itself (R) is the same, and so is
+    everything but the angles; read every step, the stepper is the rollout bit for bit."""
+    sim = fr.Simulator(PAPER, model="ne-quat", scheme="ode3", dt=0.01, kernel=kernel)
+    q0 = np.zeros((2, 12))
+    q0[:, 11] = 40.0
+    u = np.full((2, 4), HOVER)
+    want = sim.rollout(q0, np.repeat(u[:, None, :], 100, axis=1))
+    rare, often = sim.stepper(q0), sim.stepper(q0)
+    for j in range(5):
+        rare.step(u, 20)
+        for _ in range(20):
+            often.step(u)
+            often.q  # noqa: B018 (a read: a conversion)
+        k = 20 * (j + 1)
+        np.testing.assert_array_equal(often.q, want[:, k])
+        got = rare.q
+        turns = (want[:, k, 5] - got[:, 5]) / (2 * np.pi)
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+        np.testing.assert_allclose(np.delete(got, 5, axis=1), np.delete(want[:, k], 5, axis=1), atol=1e-9)
+        np.testing.assert_allclose(
+            fr.kinematics.rotation_matrix(got[:, 3:6]), fr.kinematics.rotation_matrix(want[:, k, 3:6]), atol=1e-12
+        )
+    assert (np.round(turns) != 0).all()
+
+
+@pytest.mark.parametrize("model", fr.ALL_MODELS)
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+def test_reset_reads_only_the_masked_rows(model, kernel):
+    """A reset of a few rows reads (checks, converts) those alone: NaN in the others is not
+    an error, and the other trajectories go on untouched."""
+    sim = fr.Simulator(PAPER, model=model, dt=0.01, kernel=kernel)
+    st = sim.stepper(_q0(10))
+    st.step(_speeds(0, 10), 3)
+    before = st.q
+    q0 = np.full((10, 12), np.nan)
+    q0[[3, 7]] = _q0(10)[[3, 7]] + 0.01
+    mask = np.zeros(10, dtype=bool)
+    mask[[3, 7]] = True
+    st.reset(mask, q0)
+    np.testing.assert_array_equal(st.q[mask], q0[mask])
+    np.testing.assert_array_equal(st.q[~mask], before[~mask])
+    np.testing.assert_allclose(st.time, np.where(mask, 0.0, 0.03), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match=r"q0\[7, 0\]"):
+        q0[7, 0] = np.inf
+        st.reset(mask, q0)
+    st.reset(mask, np.zeros(12))
+    np.testing.assert_array_equal(st.q[mask], 0.0)
+    with pytest.raises(ValueError, match="q0"):
+        st.reset(mask, np.zeros((2, 12)))

@@ -36,6 +36,7 @@ __all__ = [
     "SimConfig",
     "Simulator",
     "Stepper",
+    "EnvKernel",
     "linearize",
     "trim",
     "rotation_matrix",
@@ -417,8 +418,58 @@ class Stepper:
     def read_rotor_speeds(self, out: _F | None = None) -> _F: ...
     def set_vehicles(self, mask: npt.NDArray[np.bool_], vehicles: _VehicleBatchLike) -> None: ...
     def read_q(self, out: _F | None = None) -> _F: ...
+    def read_frame(self, out: _F | None = None) -> _F: ...
     def read_time(self, out: _F | None = None) -> _F: ...
     def read_status(self) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]: ...
+
+# -- the RL environments' kernel (envs.rs) -------------------------------------------------------
+
+@final
+class EnvKernel:
+    def __new__(
+        cls,
+        *,
+        n_rotors: int,
+        action_mode: str,
+        motor: bool,
+        step_time: float,
+        box_half_width: float,
+        max_tilt: float,
+        max_episode_steps: int,
+        hover: Sequence[float] | None = None,
+        helix: Sequence[float] | None = None,
+    ) -> EnvKernel: ...
+    @property
+    def action_size(self) -> int: ...
+    @property
+    def obs_size(self) -> int: ...
+    @property
+    def n_rotors(self) -> int: ...
+    def actions(
+        self,
+        actions: npt.NDArray[np.float32] | _F,
+        frame: _F,
+        hover: _F,
+        weight: _F,
+        inertia: _F,
+        alloc_pinv: _F,
+        applied: _F,
+        speeds: _F,
+    ) -> None: ...
+    def evaluate(
+        self,
+        frame: _F,
+        hover: _F,
+        rotor_speeds: _F | None,
+        last_action: _F,
+        steps: npt.NDArray[np.int64],
+        phase: _F | None,
+        resetting: npt.NDArray[np.bool_] | None,
+        obs: npt.NDArray[np.float32],
+        reward: _F,
+        terminated: npt.NDArray[np.bool_],
+        truncated: npt.NDArray[np.bool_],
+    ) -> None: ...
 
 # -- cost rollouts (cost.rs) ----------------------------------------------------------------------
 

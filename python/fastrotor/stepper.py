@@ -4,11 +4,22 @@ the current state (reinforcement learning, model-predictive control, hardware in
 The native state of every trajectory stays in Rust between calls; a call holds its
 ``(B, n_rotors)`` speeds over its steps (a zero-order hold, like a held rollout input), releases
 the GIL and allocates nothing when given ``out``. Stepping N steps in any number of calls gives
-bit for bit the samples of :meth:`fastrotor.Simulator.rollout` with ``kernel="reference"`` and
-the same held rows on the same kernel: on the fast SIMD kernels (the default, for the
-Euler-angle models) the states stay in the kernels' lanes between calls and the samples equal
-a default rollout's; with ``kernel="reference"`` (and always for ``"ne-quat"``) they equal a
-``kernel="reference"`` rollout's. :attr:`Stepper.kernel` names the engine.
+bit for bit the samples of :meth:`fastrotor.Simulator.rollout` with the same held rows on the
+same kernel: on the fast SIMD kernels (the default, every model) the states stay in the kernels'
+lanes between calls and the samples equal a default rollout's; with ``kernel="reference"`` they
+equal a ``kernel="reference"`` rollout's. :attr:`Stepper.kernel` names the engine.
+
+``"ne-quat"`` forms its Euler angles only when ``q`` is read (:attr:`Stepper.q`,
+:meth:`Stepper.read_q`, ``step(..., out=)``), not at every step (:meth:`Stepper.frame` needs
+none). A read continues the angles from the trajectory's previous read (or its ``q0`` at the
+reset), where a rollout continues them from the previous step's: read after every step, ``q``
+equals the rollout's bit for bit; read every k steps, it still does as long as the angles move
+by less than pi/sqrt(2) rad between reads (the motion stays on the branch: the conversion picks
+the nearest of finitely many angle sets, and only that choice depends on the previous angles).
+Read more rarely (a fast spin, say), the read may pick another 2 pi copy of an angle (or the
+other solution) than the rollout: the same attitude and velocities, other angle values. Within
+1e-7 rad of the singularity ``eta1`` is held at the previous read's (a rollout: the previous
+step's). docs/design.md section 7 has the details.
 """
 
 from __future__ import annotations
@@ -45,6 +56,8 @@ class Stepper:
       ``q`` into it. ``u`` as a float64 C-contiguous array is read in place; anything else is
       converted first.
     - :attr:`q` (B, 12) canonical state (a copy; :meth:`read_q` ``(out)`` fills a buffer),
+      :meth:`frame` ``(out=None)`` (B, 18) ``[p, v_world, R row-major, omega_body]`` from the
+      native state (what a policy observes: no Euler angles),
       :attr:`time` (B,) s since each trajectory's reset (:meth:`read_time` ``(out)``).
     - :attr:`status` (B,) uint8: ``Stepper.OK`` (0), ``Stepper.SINGULAR`` (1, the Euler
       singularity of an Euler-angle model), ``Stepper.NON_FINITE`` (2); :attr:`stopped_at` (B,)
@@ -115,10 +128,10 @@ class Stepper:
         randomization per episode, motor time constants included; first-order motors stay
         first-order)."""
         m = self._mask(mask)
-        x = _checks.floats("q0", q0)
+        x = _checks.floats("q0", q0, copy=False)  # only read (its masked rows)
         if x.shape == (12,):
-            x = np.broadcast_to(x, (self.batch, 12))
-        if x.shape != (self.batch, 12):
+            x = x[None, :]  # one row for all: the core reads the masked rows only
+        elif x.shape != (self.batch, 12):
             raise _checks.shape_error("q0", f"(12,) or ({self.batch}, 12)", x)
         u0 = None
         if rotor_speeds0 is not None:
@@ -145,13 +158,30 @@ class Stepper:
 
     @property
     def q(self) -> np.ndarray:
-        """Canonical ``q`` (B, 12) (a copy; NaN rows for stopped trajectories)."""
+        """Canonical ``q`` (B, 12) (a copy; NaN rows for stopped trajectories). For
+        ``"ne-quat"`` converted now, the angles continued from the previous read (module
+        docstring)."""
         return self._core.read_q()
 
     def read_q(self, out: np.ndarray) -> np.ndarray:
         """Write canonical ``q`` into ``out`` (a writable C-contiguous float64 (B, 12) array)
         and return it."""
         return self._core.read_q(_check_out(out))
+
+    def frame(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The body frame of every trajectory, float64 (B, 18): per row ``[p (3), v_world (3),
+        R (9), omega_body (3)]``, with ``v_world = p_dot`` (m/s, world frame), ``R`` the
+        body-to-world rotation row-major (``R.reshape(3, 3)``) and ``omega_body`` the body rates
+        (rad/s). Computed in Rust from the native state of the model, without the Euler
+        angles for ``"ne-quat"`` (``R`` of its quaternion, valid through pitch = 90 deg); for
+        the Euler-angle models ``R = R(eta)`` and ``omega = W(eta) eta_dot`` (docs/design.md
+        section 2), equal to :func:`fastrotor.kinematics.rotation_matrix` and ``w_matrix`` of
+        :attr:`q` to rounding. NaN rows for stopped trajectories. ``out``: a writable
+        C-contiguous float64 (B, 18) array to fill and return (no allocation). The GIL is
+        released (but for batches of at most 16, where releasing it costs more)."""
+        if out is None:
+            return self._core.read_frame()
+        return self._core.read_frame(_check_out(out))
 
     @property
     def rotor_speeds(self) -> np.ndarray:

@@ -34,6 +34,7 @@
 pub mod cancel;
 pub mod control;
 pub mod effects;
+pub mod envs;
 pub mod error;
 pub mod input;
 pub mod jacobian;

@@ -10,11 +10,37 @@
 //! scheme and several batch sizes).
 //!
 //! Two engines, as for rollouts ([`Kernel`]): on the fast kernels (the default where the CPU
-//! has them, for the Euler-angle models) the states stay in structure-of-arrays lanes between
-//! calls and are advanced by the rollout kernels' own code (`rollout/stepping.rs`), bit-identical
-//! to a fast-kernel rollout; on the reference path (`kernel = Reference`, and always for
-//! `ne-quat`, which has no fast kernel yet) one trajectory at a time through `models/*.rs`,
-//! bit-identical to a reference rollout.
+//! has them, every model) the states stay in structure-of-arrays lanes between calls and are
+//! advanced by the rollout kernels' own code (`rollout/stepping.rs`; `ne-quat`'s derivative
+//! and renormalization from `rollout/lane_quat.rs`), bit-identical to a fast-kernel rollout;
+//! on the reference path (`kernel = Reference`) one trajectory at a time through
+//! `models/*.rs`, bit-identical to a reference rollout.
+//!
+//! **`ne-quat`'s canonical `q` is formed when read** ([`Stepper::read_q`],
+//! [`Stepper::step_into`] with an output), not at every step: a loop that observes the
+//! vehicle through [`Stepper::read_frame`] (the quaternion's `R`, no Euler angles) never pays
+//! for the conversion. A read converts the native state by
+//! [`NewtonEulerQuat::q_from_native`] with the angles *continued from the trajectory's
+//! previous conversion*: its last read (a read converts every trajectory) or, before any,
+//! its `q0` at the reset; a second read with no step between returns the same `q`. A rollout
+//! continues them from the previous step's at every step. The conversion picks, among the
+//! finitely many angle sets of `R` (two solutions and their `2 pi` copies), the one nearest
+//! its hint, and its value depends on the hint only through that choice (outside the
+//! singular band, below); so:
+//! - read after every step, `q` is the rollout's bit for bit (the same hints);
+//! - read every `k` steps, `q` is the rollout's bit for bit whenever the last read's angles
+//!   select the same angle set as the rollout's chain of per-step choices, i.e. while the
+//!   motion between two reads stays on the branch: sufficient is that the continued angles
+//!   move by less than `pi / sqrt(2)` (Euclidean, rad) between reads, half the least
+//!   distance between two candidates (`2 pi` for a copy, at least `pi sqrt(2)` for the other
+//!   solution, whose `eta1` and `eta3` differ by `pi`). Tested through pitch = 90 deg read
+//!   every 1, 2, 5 and 10 steps (`tests/test_stepper.py`);
+//! - otherwise (a spin read rarely: more than `pi` of yaw between reads) the read picks the
+//!   candidate nearest the last read, another `2 pi` copy (or the other solution) than the
+//!   rollout's: the same attitude `R`, the same `p`, `p_dot`, and `eta_dot = W^-1 omega` up to
+//!   the rounding of the shifted angles (tested);
+//! - within `SINGULAR_BAND` (`1e-7` rad) of the singularity `eta1` is held at the hint's,
+//!   the last read's here, the previous step's in a rollout.
 //!
 //! The effects of docs/design.md section 7 ride along as in a rollout: first-order motors (the
 //! motor speeds are states, integrated with `q` by the same scheme; [`Stepper::read_rotor_speeds`]),
@@ -34,6 +60,7 @@ use rayon::prelude::*;
 use crate::effects::Wind;
 use crate::error::{Error, Result};
 use crate::input::{check_speeds, RotorInput};
+use crate::models::newton_euler_quat::rotation;
 use crate::models::{
     EulerLagrange, Model, ModelKind, NewtonEuler, NewtonEulerQuat, QuatState, RevisedEulerLagrange,
     State,
@@ -45,7 +72,9 @@ use crate::rollout::{
     Simulator,
 };
 use crate::scheme::Tableau;
+use crate::sequence::{EulerSequence, Trig};
 use crate::vehicle::{Mixer, RigidBody, Vehicle};
+use nalgebra::{Matrix3, Vector3};
 
 /// Where a trajectory of a [`Stepper`] stands.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -95,14 +124,15 @@ impl Status {
     }
 }
 
-/// One trajectory: native state `x`, canonical `q` (after the last step; the previous angles
-/// from which ne-quat continues its Euler angles), the previous singularity measure and middle
-/// angle (for the resolution check), the steps
-/// taken and the status.
+/// One trajectory: native state `x`, canonical `q` (the Euler-angle models: after the last
+/// step; `ne-quat`: at its last conversion, step `q_step`, whose angles the next conversion
+/// continues), the previous singularity measure and middle angle (for the resolution check),
+/// the steps taken and the status.
 #[derive(Clone, Copy, Debug)]
 struct Slot<X> {
     x: X,
     q: State,
+    q_step: usize,
     measure: (f64, f64),
     step: usize,
     status: Status,
@@ -145,6 +175,7 @@ impl Slots {
                 .map(|s| Slot {
                     x: y(&s.x),
                     q: s.q,
+                    q_step: s.q_step,
                     measure: s.measure,
                     step: s.step,
                     status: s.status,
@@ -350,7 +381,7 @@ impl Simulator {
         };
         stepper.engine = Engine::Reference(slots.with_effects(fx));
         #[cfg(target_arch = "x86_64")]
-        if let Some(kernel) = lane_kernel(self.kernel(), config.model, batch) {
+        if let Some(kernel) = lane_kernel(self.kernel(), batch) {
             check_finite_rows(q0)?;
             let settings = Settings {
                 model: config.model,
@@ -387,6 +418,7 @@ fn empty<X>(x: X) -> Slot<X> {
     Slot {
         x,
         q: State::zeros(),
+        q_step: 0,
         measure: (0.0, 0.0),
         step: 0,
         status: Status::Ok,
@@ -468,15 +500,9 @@ impl Stepper {
     /// `rotor_speeds[b n .. b n + n]` (row-major `(batch, n_rotors)`, rad/s, finite and
     /// `>= 0`; the unmasked rows are ignored). Only for vehicles with first-order motors.
     pub fn set_rotor_speeds(&mut self, mask: &[bool], rotor_speeds: &[f64]) -> Result<()> {
-        let (batch, n) = (self.batch(), self.n_rotors());
+        let n = self.n_rotors();
         self.check_rotor_speeds(rotor_speeds)?;
-        if mask.len() != batch {
-            return Err(Error::shape(
-                "mask",
-                format!("({batch},)"),
-                format!("({},)", mask.len()),
-            ));
-        }
+        self.check_mask(mask)?;
         for (p, _) in self
             .pending
             .iter_mut()
@@ -574,11 +600,32 @@ impl Stepper {
         q0: &[State],
         rotor_speeds0: Option<&[f64]>,
     ) -> Result<()> {
+        let batch = self.batch();
+        self.check_mask(mask)?;
+        if q0.len() != batch {
+            return Err(Error::shape(
+                "q0",
+                format!("({batch}, 12)"),
+                format!("({}, 12)", q0.len()),
+            ));
+        }
+        self.reset_each(mask, &|b| q0[b], rotor_speeds0)
+    }
+
+    /// [`Stepper::reset_with`] with the `q0` of trajectory `b` given by `q0_of(b)`, called for
+    /// the masked trajectories only (a reset of a few rows of a large batch reads and converts
+    /// those alone).
+    pub fn reset_each(
+        &mut self,
+        mask: &[bool],
+        q0_of: &dyn Fn(usize) -> State,
+        rotor_speeds0: Option<&[f64]>,
+    ) -> Result<()> {
         if let Some(u0) = rotor_speeds0 {
             // Checked before anything changes (the speeds are set after the reset).
             self.check_rotor_speeds(u0)?;
         }
-        self.reset_states(mask, q0)?;
+        self.reset_states(mask, q0_of)?;
         if self.motor {
             for (p, _) in self
                 .pending
@@ -616,7 +663,8 @@ impl Stepper {
         check_speeds(u0, n, "rotor_speeds0")
     }
 
-    fn reset_states(&mut self, mask: &[bool], q0: &[State]) -> Result<()> {
+    /// `mask` has one entry per trajectory.
+    fn check_mask(&self, mask: &[bool]) -> Result<()> {
         let batch = self.batch();
         if mask.len() != batch {
             return Err(Error::shape(
@@ -625,14 +673,22 @@ impl Stepper {
                 format!("({},)", mask.len()),
             ));
         }
-        if q0.len() != batch {
-            return Err(Error::shape(
-                "q0",
-                format!("({batch}, 12)"),
-                format!("({}, 12)", q0.len()),
-            ));
+        Ok(())
+    }
+
+    fn reset_states(&mut self, mask: &[bool], q0_of: &dyn Fn(usize) -> State) -> Result<()> {
+        let batch = self.batch();
+        self.check_mask(mask)?;
+        for b in (0..batch).filter(|&b| mask[b]) {
+            let q = q0_of(b);
+            if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    format!("q0[{b}, {i}]"),
+                    "a finite number",
+                    q[i],
+                ));
+            }
         }
-        check_finite_masked(Some(mask), q0)?;
         let cfg = self.config;
         let check =
             SampleCheck::<f64>::new(cfg.options.sequence, cfg.dt, cfg.singularity_tolerance);
@@ -643,12 +699,12 @@ impl Stepper {
             Engine::Reference(slots) => slots,
             #[cfg(target_arch = "x86_64")]
             Engine::Lanes(lanes, _) => {
-                lanes.reset(mask, q0);
+                lanes.reset(mask, q0_of);
                 return Ok(());
             }
         };
         let euler = |b: usize| {
-            let q = &q0[b];
+            let q = &q0_of(b);
             let x = match cfg.model {
                 ModelKind::NewtonEuler => NewtonEuler::new(body_of(b), opts).native_from_q(q),
                 _ => *q,
@@ -665,8 +721,9 @@ impl Stepper {
             slot
         };
         let quat = |b: usize| {
-            let mut slot = empty(NewtonEulerQuat::new(body_of(b), opts).native_from_q(&q0[b]));
-            slot.q = q0[b];
+            let q = q0_of(b);
+            let mut slot = empty(NewtonEulerQuat::new(body_of(b), opts).native_from_q(&q));
+            slot.q = q;
             slot
         };
         // With the effects the motor speeds (rows past the native state) stay: they are set
@@ -682,6 +739,7 @@ impl Stepper {
                 s[b] = Slot {
                     x: z,
                     q: e.q,
+                    q_step: 0,
                     measure: e.measure,
                     step: e.step,
                     status: e.status,
@@ -694,6 +752,7 @@ impl Stepper {
                 s[b] = Slot {
                     x: z,
                     q: e.q,
+                    q_step: 0,
                     measure: e.measure,
                     step: e.step,
                     status: e.status,
@@ -709,13 +768,7 @@ impl Stepper {
     /// for them next: the new vehicle flies from the next step on.
     pub fn set_vehicles(&mut self, mask: &[bool], vehicles: &[Vehicle]) -> Result<()> {
         let batch = self.batch();
-        if mask.len() != batch {
-            return Err(Error::shape(
-                "mask",
-                format!("({batch},)"),
-                format!("({},)", mask.len()),
-            ));
-        }
+        self.check_mask(mask)?;
         if vehicles.len() != batch {
             return Err(Error::shape(
                 "vehicles",
@@ -784,12 +837,28 @@ impl Stepper {
     /// speeds `u[b * n .. (b + 1) * n]` (rad/s, row-major `(batch, n_rotors)`, finite and
     /// `>= 0`) held over all of them. Batches of at least 64 run in parallel on rayon's pool.
     pub fn step(&mut self, u: &[f64], steps: usize) -> Result<()> {
+        self.step_into(u, steps, None)
+    }
+
+    /// [`Stepper::step`], then, with `q_out`, [`Stepper::read_q`] into it: on the lanes in
+    /// the same parallel pass (each chunk's `q` formed right after it steps), the same values.
+    /// Nothing changes if an argument is refused.
+    pub fn step_into(&mut self, u: &[f64], steps: usize, q_out: Option<&mut [f64]>) -> Result<()> {
         let (batch, n) = (self.batch(), self.n_rotors());
         if Some(u.len()) != batch.checked_mul(n) {
             return Err(Error::shape(
                 "u",
                 format!("({batch}, {n}) (batch, n_rotors)"),
                 format!("{} values", u.len()),
+            ));
+        }
+        if let Some(out) = &q_out
+            && out.len() != batch * 12
+        {
+            return Err(Error::shape(
+                "out",
+                format!("({batch}, 12)"),
+                format!("{} values", out.len()),
             ));
         }
         check_speeds(u, n, "u")?;
@@ -812,7 +881,7 @@ impl Stepper {
             Engine::Reference(slots) => slots,
             #[cfg(target_arch = "x86_64")]
             Engine::Lanes(lanes, _) => {
-                lanes.step(u, steps);
+                lanes.step(u, steps, q_out);
                 return Ok(());
             }
         };
@@ -857,12 +926,17 @@ impl Stepper {
             },
             Slots::QuatFx(slots) => env.advance_quat_fx(slots, tab),
         }
-        Ok(())
+        match q_out {
+            Some(out) => self.read_q(out),
+            None => Ok(()),
+        }
     }
 
     /// Writes canonical `q` of every trajectory into `out` (row-major `(batch, 12)`; NaN rows
-    /// for stopped trajectories).
-    pub fn read_q(&self, out: &mut [f64]) -> Result<()> {
+    /// for stopped trajectories). `ne-quat` converts its native state here, not at every
+    /// step: the angles are continued from this trajectory's previous conversion (the last
+    /// read, or `q0` at its reset), which this one becomes (see the [module docs](self)).
+    pub fn read_q(&mut self, out: &mut [f64]) -> Result<()> {
         let batch = self.batch();
         if out.len() != batch * 12 {
             return Err(Error::shape(
@@ -876,13 +950,60 @@ impl Stepper {
                 .zip(s)
                 .for_each(|(o, s)| o.copy_from_slice(s.q.as_slice()));
         }
-        match &self.engine {
+        let model = NewtonEulerQuat::new(self.body, self.config.options);
+        match &mut self.engine {
             Engine::Reference(Slots::Euler(s)) => rows(s, out),
-            Engine::Reference(Slots::Quat(s)) => rows(s, out),
+            Engine::Reference(Slots::Quat(s)) => quat_rows(&model, s, out, |x| *x),
             Engine::Reference(Slots::EulerFx(s)) => rows(s, out),
-            Engine::Reference(Slots::QuatFx(s)) => rows(s, out),
+            Engine::Reference(Slots::QuatFx(s)) => {
+                quat_rows(&model, s, out, |z| z.fixed_rows::<13>(0).into_owned())
+            }
             #[cfg(target_arch = "x86_64")]
             Engine::Lanes(lanes, _) => lanes.read_q(out),
+        }
+        Ok(())
+    }
+
+    /// Writes the body frame of every trajectory into `out` (row-major `(batch, 18)`, see
+    /// [`FRAME`]): `[p (3), v_world = p_dot (3), R body-to-world row-major (9), omega_body (3)]`,
+    /// computed from the native state (no Euler angles for `ne-quat`; NaN rows for stopped
+    /// trajectories). For the Euler-angle models `R = R(eta)` and, for the Euler-Lagrange
+    /// ones, `omega = W(eta) eta_dot` (paper eqs. 6, 8-9; docs/design.md section 2); for
+    /// N-E `v_world = R v_body` (eq. 10) and `omega` its state; for `ne-quat`
+    /// `R = R(quat / |quat|)` and `v_world = R v_body`.
+    pub fn read_frame(&self, out: &mut [f64]) -> Result<()> {
+        let batch = self.batch();
+        if out.len() != batch * FRAME {
+            return Err(Error::shape(
+                "out",
+                format!("({batch}, {FRAME})"),
+                format!("{} values", out.len()),
+            ));
+        }
+        let seq = self.config.options.sequence;
+        let model = self.config.model;
+        fn rows<X>(s: &[Slot<X>], out: &mut [f64], frame: impl Fn(&X, &mut [f64])) {
+            for (o, s) in out.chunks_exact_mut(FRAME).zip(s) {
+                if s.status == Status::Ok {
+                    frame(&s.x, o);
+                } else {
+                    o.fill(f64::NAN);
+                }
+            }
+        }
+        let euler = |x: &State, o: &mut [f64]| euler_frame(model, seq, x, o);
+        let quat = |x: &QuatState, o: &mut [f64]| quat_frame(x, o);
+        match &self.engine {
+            Engine::Reference(Slots::Euler(s)) => rows(s, out, euler),
+            Engine::Reference(Slots::Quat(s)) => rows(s, out, quat),
+            Engine::Reference(Slots::EulerFx(s)) => {
+                rows(s, out, |z, o| euler(&z.fixed_rows::<12>(0).into_owned(), o))
+            }
+            Engine::Reference(Slots::QuatFx(s)) => {
+                rows(s, out, |z, o| quat(&z.fixed_rows::<13>(0).into_owned(), o))
+            }
+            #[cfg(target_arch = "x86_64")]
+            Engine::Lanes(lanes, _) => lanes.read_frame(out),
         }
         Ok(())
     }
@@ -1013,8 +1134,8 @@ impl Env<'_> {
         });
     }
 
-    /// `ne-quat`: the quaternion step loop of the reference rollout (its angles continued
-    /// from the previous step's at every step).
+    /// `ne-quat`: the quaternion step loop of the reference rollout; canonical `q` is formed
+    /// when read ([`Stepper::read_q`]).
     fn advance_quat(&self, slots: &mut [Slot<QuatState>], tab: &Tableau) {
         let dt = self.cfg.dt;
         let opts = self.cfg.options;
@@ -1033,8 +1154,6 @@ impl Env<'_> {
                     });
                     slot.step = k + 1;
                     check_finite(slot.x.as_slice(), b, k + 1, dt)?;
-                    let eta = slot.q.fixed_rows::<3>(3).into_owned();
-                    slot.q = model.q_from_native(&slot.x, &eta);
                 }
                 Ok(())
             };
@@ -1091,7 +1210,7 @@ impl Env<'_> {
     }
 
     /// `ne-quat` with the effects: the step loop of a reference rollout with them
-    /// (`quat_effects_step`), its angles continued from the previous step's.
+    /// (`quat_effects_step`); canonical `q` is formed when read.
     fn advance_quat_fx(&self, slots: &mut [Slot<QuatAugmented>], tab: &Tableau) {
         let dt = self.cfg.dt;
         let opts = self.cfg.options;
@@ -1114,9 +1233,6 @@ impl Env<'_> {
                     slot.x = effects_step(&model, mixer, tab, &input, &motion, k, dt, &slot.x);
                     slot.step = k + 1;
                     check_finite(slot.x.as_slice(), b, k + 1, dt)?;
-                    let x: QuatState = slot.x.fixed_rows::<13>(0).into_owned();
-                    let eta = slot.q.fixed_rows::<3>(3).into_owned();
-                    slot.q = model.q_from_native(&x, &eta);
                 }
                 Ok(())
             };
@@ -1126,6 +1242,82 @@ impl Env<'_> {
             }
         });
     }
+}
+
+/// `ne-quat`'s canonical `q` of the reference path's slots into `out`: converted from the
+/// native state `native(x)` where it changed since the last conversion, the angles continued
+/// from it (its `q`); NaN for stopped trajectories. In parallel for large batches.
+fn quat_rows<X: Send + Sync>(
+    model: &NewtonEulerQuat,
+    slots: &mut [Slot<X>],
+    out: &mut [f64],
+    native: impl Fn(&X) -> QuatState + Sync,
+) {
+    let one = |(s, o): (&mut Slot<X>, &mut [f64])| {
+        if s.status == Status::Ok && s.q_step != s.step {
+            let eta = s.q.fixed_rows::<3>(3).into_owned();
+            s.q = model.q_from_native(&native(&s.x), &eta);
+            s.q_step = s.step;
+        }
+        o.copy_from_slice(s.q.as_slice());
+    };
+    if slots.len() >= PARALLEL_BATCH {
+        slots
+            .par_iter_mut()
+            .zip(out.par_chunks_exact_mut(12))
+            .with_min_len(8)
+            .for_each(one);
+    } else {
+        slots.iter_mut().zip(out.chunks_exact_mut(12)).for_each(one);
+    }
+}
+
+/// Components of a row of [`Stepper::read_frame`]: `p (3), v_world (3), R row-major (9),
+/// omega_body (3)`.
+pub const FRAME: usize = 18;
+
+/// The frame row ([`Stepper::read_frame`]) of an Euler-angle model's native state `x`:
+/// `[p, eta, v_body, omega_body]` for N-E, canonical `q = [p, eta, p_dot, eta_dot]` for the
+/// Euler-Lagrange models (eqs. 6, 8-10).
+fn euler_frame(model: ModelKind, seq: EulerSequence, x: &State, o: &mut [f64]) {
+    let eta = x.fixed_rows::<3>(3).into_owned();
+    let trig = Trig::new(&eta);
+    let r = seq.rotation_trig(&trig);
+    let (a, b) = (
+        x.fixed_rows::<3>(6).into_owned(),
+        x.fixed_rows::<3>(9).into_owned(),
+    );
+    let (v_world, omega) = match model {
+        ModelKind::NewtonEuler => (r * a, b),
+        _ => (a, seq.w_matrix_trig(&trig) * b),
+    };
+    frame_row(&x.fixed_rows::<3>(0).into_owned(), &v_world, &r, &omega, o);
+}
+
+/// The frame row of `ne-quat`'s native state `[p, quat, v_body, omega_body]`: `R` of the
+/// normalized quaternion, `v_world = R v_body`; no Euler angles.
+fn quat_frame(x: &QuatState, o: &mut [f64]) {
+    let r = rotation(&x.fixed_rows::<4>(3).into_owned());
+    let v_world = r * x.fixed_rows::<3>(7);
+    let omega = x.fixed_rows::<3>(10).into_owned();
+    frame_row(&x.fixed_rows::<3>(0).into_owned(), &v_world, &r, &omega, o);
+}
+
+fn frame_row(
+    p: &Vector3<f64>,
+    v: &Vector3<f64>,
+    r: &Matrix3<f64>,
+    omega: &Vector3<f64>,
+    o: &mut [f64],
+) {
+    o[..3].copy_from_slice(p.as_slice());
+    o[3..6].copy_from_slice(v.as_slice());
+    for i in 0..3 {
+        for j in 0..3 {
+            o[6 + 3 * i + j] = r[(i, j)];
+        }
+    }
+    o[15..18].copy_from_slice(omega.as_slice());
 }
 
 /// Rows `from .. from + n` of each masked slot's state := that trajectory's row of `rows`.

@@ -1,7 +1,7 @@
 //! Tests of the tracking controller (`fastrotor_dynamics::control`): the inversions, the
 //! allocation, tracking, the designed error dynamics, margins and batches.
 
-mod common;
+use crate::common;
 
 use approx::assert_relative_eq;
 use common::uniform_state;

@@ -5,7 +5,7 @@
 //! `eta_dot`, `p_ddot`, `eta_ddot`); per state and per block,
 //! `max|a - b| <= 1e-10 (max|a| + max|b|)`.
 
-mod common;
+use crate::common;
 
 use common::{random_skewed_vehicle, state_away_from_singularity};
 use fastrotor_dynamics::nalgebra::Matrix3;

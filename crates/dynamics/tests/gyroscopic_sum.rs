@@ -5,7 +5,7 @@
 //!
 //! N-E = r-E-L under the unsigned sum: `tests/equivalence.rs`.
 
-mod common;
+use crate::common;
 
 use common::{near_centre_state, random_vehicle_with};
 use fastrotor_dynamics::nalgebra::Vector3;

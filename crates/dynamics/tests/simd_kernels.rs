@@ -14,7 +14,7 @@
 //!
 //! Between fast kernels (AVX-512, AVX2, any lane, batch, thread count) results are bit-identical.
 
-mod common;
+use crate::common;
 
 use std::f64::consts::FRAC_PI_2;
 

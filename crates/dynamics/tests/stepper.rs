@@ -1,7 +1,8 @@
 //! The stateful stepper equals the rollout of its kernel bit for bit under the same held
 //! inputs: the reference stepper the reference rollout for every model and scheme, the lane
 //! stepper the fast-kernel rollout (AVX2 and AVX-512, where the CPU has them) for every
-//! Euler-angle model, scheme and a non-`zyx` sequence; alone and in batches (parallel from 64
+//! model (`ne-quat` on its own lanes), scheme and a non-`zyx` sequence, read after each call
+//! by `read_q` or by the fused `step_into`; alone and in batches (parallel from 64
 //! on the reference path, 256 on the lanes), with a shared vehicle and with one vehicle per
 //! trajectory; stopped trajectories, resets and bad input.
 
@@ -113,9 +114,15 @@ fn check_on(
     let mut k = 0;
     for (c, &n) in calls.iter().enumerate() {
         let row: Vec<f64> = (0..batch).flat_map(|b| speeds(c, b)).collect();
-        stepper.step(&row, n).unwrap();
+        // Read by `read_q` after the step, or in the same pass (`step_into`).
+        if c % 2 == 0 {
+            stepper.step(&row, n).unwrap();
+            stepper.read_q(&mut q).unwrap();
+        } else {
+            q.fill(-1.0);
+            stepper.step_into(&row, n, Some(&mut q)).unwrap();
+        }
         k += n;
-        stepper.read_q(&mut q).unwrap();
         for b in 0..batch {
             let want = &expected[(b * (total + 1) + k) * 12..(b * (total + 1) + k + 1) * 12];
             let got = &q[b * 12..b * 12 + 12];
@@ -154,10 +161,7 @@ fn fast_kernels() -> Vec<Kernel> {
 #[test]
 fn lane_stepper_is_bit_identical_to_the_fast_rollout() {
     for kernel in fast_kernels() {
-        for model in ModelKind::EVERY
-            .into_iter()
-            .filter(|m| m.has_euler_singularity())
-        {
+        for model in ModelKind::EVERY {
             for scheme in Scheme::ALL {
                 for batch in [1, 3, 8, 13] {
                     check_on(kernel, EulerSequence::Zyx, model, scheme, batch, None);
@@ -180,7 +184,11 @@ fn lane_stepper_with_one_vehicle_per_trajectory_is_bit_identical_too() {
         })
         .collect();
     for kernel in fast_kernels() {
-        for model in [ModelKind::NewtonEuler, ModelKind::RevisedEulerLagrange] {
+        for model in [
+            ModelKind::NewtonEuler,
+            ModelKind::RevisedEulerLagrange,
+            ModelKind::NewtonEulerQuat,
+        ] {
             check_on(
                 kernel,
                 EulerSequence::Zyx,
@@ -376,12 +384,6 @@ fn check_effects(
     given_u0: bool,
     fleet: bool,
 ) {
-    // ne-quat's stepper runs on the reference path: it equals the reference rollout.
-    let kernel = if model.has_euler_singularity() {
-        kernel
-    } else {
-        Kernel::Reference
-    };
     let config = SimConfig {
         model,
         scheme,
@@ -442,8 +444,10 @@ fn check_effects(
         .stepper_with(&q0, vehicles, rotor_speeds0, &winds)
         .unwrap();
     assert_eq!(stepper.has_motor(), motor);
-    if kernel == Kernel::Reference || !model.has_euler_singularity() {
+    if kernel == Kernel::Reference {
         assert_eq!(stepper.kernel(), Kernel::Reference);
+    } else {
+        assert_ne!(stepper.kernel(), Kernel::Reference, "{kernel:?} {model}");
     }
     let (mut q, mut us) = (vec![0.0; batch * 12], vec![0.0; batch * 4]);
     let mut k = 0;

@@ -15,6 +15,7 @@
 //! | `vehicle.rs` | vehicles and vehicle batches in, presets out, layouts, allocation matrix, hover speed |
 //! | `simulator.rs` | `SimConfig`, `Simulator` (rollouts, derivatives) |
 //! | `stepper.rs` | `Stepper` (the stateful batched stepper, behind a mutex) |
+//! | `envs.rs` | `EnvKernel` (the RL environments' action mapping, observation, reward and flags) |
 //! | `jacobian.rs` | exact Jacobians (`linearize`: continuous dynamics or one step), trim (`trim`) |
 //! | `cost.rs` | `rollout_cost`: a batch rollout that returns a quadratic cost per trajectory |
 //! | `kinematics.rs` | `R`, `W`, `dW/deta`, singularity distance, Coriolis term, Euler angles of a rotation |
@@ -31,6 +32,7 @@ mod control;
 mod controller;
 mod convert;
 mod cost;
+mod envs;
 mod errors;
 mod interrupt;
 mod jacobian;
@@ -58,6 +60,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulator::PySimConfig>()?;
     m.add_class::<simulator::PySimulator>()?;
     m.add_class::<stepper::PyStepper>()?;
+    m.add_class::<envs::PyEnvKernel>()?;
     m.add_function(wrap_pyfunction!(jacobian::linearize, m)?)?;
     m.add_function(wrap_pyfunction!(jacobian::trim, m)?)?;
     m.add_function(wrap_pyfunction!(cost::rollout_cost, m)?)?;

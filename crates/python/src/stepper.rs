@@ -8,6 +8,7 @@
 
 use std::sync::{Mutex, MutexGuard};
 
+use fastrotor_dynamics::stepper::FRAME;
 use fastrotor_dynamics::{Error, State, Stepper};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
@@ -147,9 +148,9 @@ impl PyStepper {
                 let mut rw = arr.try_readwrite().map_err(|_| not_writable())?;
                 let slice = rw.as_slice_mut().map_err(|_| not_writable())?;
                 let mut run = move || -> PyResult<()> {
+                    // Stepped and read in one pass over the lanes.
                     let mut s = self.lock()?;
-                    s.step(speeds, steps).map_err(CoreError)?;
-                    Ok(s.read_q(slice).map_err(CoreError)?)
+                    Ok(s.step_into(speeds, steps, Some(slice)).map_err(CoreError)?)
                 };
                 if short {
                     run()
@@ -166,7 +167,8 @@ impl PyStepper {
         self.motor
     }
 
-    /// Restarts the trajectories where `mask` (B,) is true from `q0` (B, 12) at time 0, with
+    /// Restarts the trajectories where `mask` (B,) is true from `q0` (B, 12) (or (1, 12) for
+    /// all of them; only the masked rows are read) at time 0, with
     /// first-order motors from `rotor_speeds0` (B, n_rotors) (None: the next call's commands).
     #[pyo3(signature = (mask, q0, rotor_speeds0=None))]
     fn reset<'py>(
@@ -177,13 +179,30 @@ impl PyStepper {
         rotor_speeds0: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<()> {
         let mask = contiguous(&mask, "mask")?;
-        let x0 = states(&q0, "q0")?;
+        // One row for every trajectory, or one per trajectory; only the masked rows are read.
+        let (n_rows, batch) = (q0.shape()[0], self.batch);
+        if q0.shape()[1] != 12 || (n_rows != 1 && n_rows != batch) {
+            return Err(CoreError(Error::shape(
+                "q0",
+                format!("(12,) or ({batch}, 12)"),
+                format!("{:?}", q0.shape()),
+            ))
+            .into());
+        }
+        let rows = contiguous(&q0, "q0")?;
+        let q0_of = |b: usize| {
+            let r = if n_rows == 1 { 0 } else { b };
+            State::from_column_slice(&rows[r * 12..r * 12 + 12])
+        };
         let u0 = rotor_speeds0
             .as_ref()
             .map(|a| contiguous(a, "rotor_speeds0"))
             .transpose()?;
         py.detach(|| -> PyResult<()> {
-            Ok(self.lock()?.reset_with(mask, &x0, u0).map_err(CoreError)?)
+            Ok(self
+                .lock()?
+                .reset_each(mask, &q0_of, u0)
+                .map_err(CoreError)?)
         })
     }
 
@@ -252,6 +271,43 @@ impl PyStepper {
                     let mut rw = arr.try_readwrite().map_err(|_| not_writable())?;
                     let slice = rw.as_slice_mut().map_err(|_| not_writable())?;
                     self.lock()?.read_q(slice).map_err(CoreError)?;
+                }
+                Ok(arr)
+            }
+        }
+    }
+
+    /// The body frame (B, 18) per trajectory: `[p (3), v_world (3), R body-to-world row-major
+    /// (9), omega_body (3)]` from the native state, into `out` if given (returned), else a new
+    /// array. NaN rows for stopped trajectories. The GIL is released but for small batches.
+    #[pyo3(signature = (out=None))]
+    fn read_frame<'py>(
+        &self,
+        py: Python<'py>,
+        out: Option<Bound<'py, PyArray2<f64>>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (batch, short) = (self.batch, self.batch <= INLINE_WORK);
+        let read = |slice: &mut [f64]| -> PyResult<()> {
+            let mut run =
+                || -> PyResult<()> { Ok(self.lock()?.read_frame(slice).map_err(CoreError)?) };
+            if short {
+                run()
+            } else {
+                py.detach(run)
+            }
+        };
+        match out {
+            None => {
+                let mut data = vec![0.0; batch * FRAME];
+                read(&mut data)?;
+                Ok(data.into_pyarray(py).reshape([batch, FRAME])?)
+            }
+            Some(arr) => {
+                self.check_out(&arr, [batch, FRAME])?;
+                {
+                    let mut rw = arr.try_readwrite().map_err(|_| not_writable())?;
+                    let slice = rw.as_slice_mut().map_err(|_| not_writable())?;
+                    read(slice)?;
                 }
                 Ok(arr)
             }

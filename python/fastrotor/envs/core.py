@@ -22,9 +22,16 @@ Euclidean): in ``(0, 1]``, 1 on the reference at rest, so that staying in the ai
 (with a reward that can go negative, ending an episode early is a local optimum learners find).
 
 **Termination**: below the ground (``z < 0``), outside a box (``|e_p|_inf > box``, default
-3 m), a tilt above ``max_tilt`` (default 1.2 rad, the angle between body z and world z), or a
-trajectory the stepper stopped (non-finite; singular for the Euler-angle models).
+3 m), a tilt above ``max_tilt`` (default 1.2 rad, in ``(0, pi]``, the angle between body z
+and world z: ``R_33 < cos(max_tilt)``), or a trajectory the stepper stopped (non-finite;
+singular for the Euler-angle models; it is observed as at rest at the origin, level, so that
+its observation and reward stay finite).
 **Truncation**: ``max_episode_steps`` steps (default 500, i.e. 5 s at the default 10 ms).
+
+**Where it runs**: the action mapping, observation, reward and flags are one Rust call each
+for all environments (``fastrotor._core.EnvKernel``, the core's ``envs`` module: the formulas
+above, rayon-parallel for large batches, the GIL released), around the stepper's step; only
+the rows being reset go through NumPy.
 
 **Tasks.** Hover: ``p_ref = (0, 0, 2)`` m, at rest; episodes start within 0.5 m and 0.3 rad of
 it with rates up to 0.5. Track: a helix ``p_ref(t) = (1.5 cos(0.5 t + phi), 1.5 sin(0.5 t +
@@ -53,6 +60,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .. import _core
 from ..simulator import Simulator, VehicleBatch
 from ..vehicle import Vehicle
 
@@ -60,81 +68,21 @@ __all__ = ["HoverEnv", "HoverVectorEnv", "TrackEnv", "TrackVectorEnv"]
 
 _RANDOMIZABLE = ("mass", "inertia", "k_thrust", "k_drag", "rotor_inertia", "motor_time_constant")
 _ACTION_MODES = ("rotor_speeds", "ctbr")
-_SPEED_SPAN = 0.5
-_MAX_RATE = 4.0
-_RATE_GAIN = 15.0
 _OBS_BOUND = 100.0
-
-
-_AXES = {"x": 0, "y": 1, "z": 2}
-
-# An entry of a 3-vector (or 3x3 matrix) over the batch: an ndarray (B,), or the float 0.0 or
-# 1.0 (constant; not stored, so products and sums with it cost no NumPy pass).
-_Entry = Any
-
-
-def _scale(a: np.ndarray, x: _Entry) -> _Entry:
-    if isinstance(x, float):
-        return 0.0 if x == 0.0 else a if x == 1.0 else a * x
-    return a * x
-
-
-def _add(x: _Entry, y: _Entry) -> _Entry:
-    return y if isinstance(x, float) and x == 0.0 else x if isinstance(y, float) and y == 0.0 else x + y
-
-
-def _sub(x: _Entry, y: _Entry) -> _Entry:
-    return x if isinstance(y, float) and y == 0.0 else -y if isinstance(x, float) and x == 0.0 else x - y
-
-
-def _rotate(k: int, c: np.ndarray, s: np.ndarray, v: list[_Entry], transpose: bool = False) -> list[_Entry]:
-    """``R_k(t) v`` (``R_k(t)^T v`` with ``transpose``) over the batch, for the rotation by
-    ``t`` (cosines ``c``, sines ``s``) about coordinate axis ``k`` (the core's ``rotate``,
-    docs/design.md section 1)."""
-    i, j = (k + 1) % 3, (k + 2) % 3
-    out = list(v)
-    if transpose:
-        out[i] = _add(_scale(c, v[i]), _scale(s, v[j]))
-        out[j] = _sub(_scale(c, v[j]), _scale(s, v[i]))
-    else:
-        out[i] = _sub(_scale(c, v[i]), _scale(s, v[j]))
-        out[j] = _add(_scale(s, v[i]), _scale(c, v[j]))
-    return out
-
-
-def _attitude(sequence: str, cos: np.ndarray, sin: np.ndarray, eta_dot: np.ndarray, out: np.ndarray) -> None:
-    """``R(eta)`` row-major into ``out[:, 0:9]`` and ``omega = W(eta) eta_dot`` into
-    ``out[:, 9:12]`` (docs/design.md section 1) for the sequence ``"abc"``, from the cosines
-    and sines (3, B) of ``eta``: ``R = R_a(eta3) R_b(eta2) R_c(eta1)`` column by column, and
-    ``omega = e_c eta1_dot + R_c^T (e_b eta2_dot + R_b^T e_a eta3_dot)`` (paper eq. 9), one
-    NumPy pass per non-trivial product or sum over the batch."""
-    a, b, c = (_AXES[ch] for ch in sequence)
-    for k in range(3):
-        col: list[_Entry] = [0.0, 0.0, 0.0]
-        col[k] = 1.0
-        col = _rotate(c, cos[0], sin[0], col)
-        col = _rotate(b, cos[1], sin[1], col)
-        col = _rotate(a, cos[2], sin[2], col)
-        for row in range(3):
-            out[:, 3 * row + k] = col[row]
-    w: list[_Entry] = [0.0, 0.0, 0.0]
-    w[a] = eta_dot[:, 2]
-    w = _rotate(b, cos[1], sin[1], w, transpose=True)
-    w[b] = _add(w[b], eta_dot[:, 1])
-    w = _rotate(c, cos[0], sin[0], w, transpose=True)
-    w[c] = _add(w[c], eta_dot[:, 0])
-    for i in range(3):
-        out[:, 9 + i] = w[i]
+_HOVER_AT = (0.0, 0.0, 2.0)  # the hover task's set point, m
+_HELIX = (1.5, 0.5, 2.0, 0.1)  # the track task's helix: radius m, rate rad/s, height m, climb m/s
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 class _Engine:
     """The batch of vehicles and its task; no autoreset (the vector env adds it).
 
-    Every per-step array lives in a buffer made here, written in place (``out=``) by one
-    NumPy pass per quantity over all environments: the float64 observation ``obs64`` (B,
-    obs_size) holds the parts the reward and the checks read (``e_p``, ``e_v``, ``R``,
-    ``omega``: views into it), so an observation is computed once; only the arrays handed to
-    the caller (observation, reward, flags) are new each step, as a caller may keep them.
+    A step is three Rust calls over all environments: the kernel's ``actions`` (the action
+    mapping, :mod:`fastrotor_dynamics::envs`), the stepper's ``step``, the kernel's ``evaluate``
+    (observation, reward, flags from the stepper's frame ``[p, v, R, omega]``); every per-step
+    buffer is made here and written in place, except the arrays handed to the caller
+    (observation, reward, flags), new each step as a caller may keep them. NumPy works only on
+    the rows being reset (:meth:`reset`).
     """
 
     def __init__(
@@ -197,8 +145,18 @@ class _Engine:
         self.inertia = np.empty((b, 3, 3))
         self.alloc_pinv = np.empty((b, n, 4))
         self._derive(np.arange(b))
-        # -- state and per-step buffers (module docs of the class) --
-        self.q = np.zeros((b, 12))  # the stepper's canonical q, written by each step
+        self.kernel = _core.EnvKernel(
+            n_rotors=n,
+            action_mode=action_mode,
+            motor=self.motor,
+            step_time=self.control_every * self.sim.dt,
+            box_half_width=self.box,
+            max_tilt=float(max_tilt),
+            max_episode_steps=self.max_episode_steps,
+            **({"hover": _HOVER_AT} if task == "hover" else {"helix": _HELIX}),
+        )
+        # -- state and per-step buffers (the class docs) --
+        self.frame = np.zeros((b, 18))  # the stepper's frame [p, v, R, omega], read after each step
         self.steps = np.zeros(b, dtype=np.int64)
         self.phase = np.zeros(b)
         self.last_action = np.zeros((b, na))
@@ -207,29 +165,17 @@ class _Engine:
         self._speeds = np.empty((b, n))
         self._q0 = np.zeros((b, 12))  # reset rows (the stepper ignores the unmasked ones)
         self._u0 = self.rotor_speeds.copy()
-        self._cos, self._sin = np.empty((3, b)), np.empty((3, b))
-        self._time = np.empty(b)
-        self._ref = np.empty((b, 6))  # p_ref, p_dot_ref
-        if task == "hover":
-            self._ref[:] = (0.0, 0.0, 2.0, 0.0, 0.0, 0.0)
-        self.obs64 = np.zeros((b, self.obs_size))
-        self.e_p, self.e_v = self.obs64[:, 0:3], self.obs64[:, 3:6]
-        self.r, self.omega = self.obs64[:, 6:15], self.obs64[:, 15:18]
-        # The squared observation and the matrix summing its groups: |e_p|^2, |e_v|^2,
-        # |omega|^2, |a|^2 (one matrix product), and the reward's weights of their roots.
-        self._squares = np.empty((b, 18 + na))
-        self._groups = np.zeros((18 + na, 4))
-        for g, cols in enumerate((range(0, 3), range(3, 6), range(15, 18), range(18, 18 + na))):
-            self._groups[list(cols), g] = 1.0
-        self._sums = np.empty((b, 4))
-        self._weights = np.array([1.0, 0.1, 0.05, 0.01])
-        self._abs = np.empty((b, 3))
-        self._finite = True  # whether the last observed q was finite (no stopped trajectory)
+        self._outcome: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.stepper = self.sim.stepper(
-            self.q,
+            np.zeros((b, 12)),
             rotor_speeds0=self.rotor_speeds if self.motor else None,
             vehicles=self.fleet if self.randomize else None,
         )
+
+    @property
+    def q(self) -> np.ndarray:
+        """The stepper's canonical ``q`` (B, 12) (a copy; NaN rows for stopped trajectories)."""
+        return self.stepper.q
 
     def _derive(self, rows: np.ndarray) -> None:
         """Hover speed, weight, inertia and allocation pseudo-inverse of the environments
@@ -251,13 +197,11 @@ class _Engine:
     def reference(self, t: np.ndarray, rows: Any = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """``p_ref`` and ``p_dot_ref`` (len(t), 3) at times ``t`` of the environments ``rows``."""
         if self.task == "hover":
-            p = np.zeros((t.size, 3))
-            p[:, 2] = 2.0
-            return p, np.zeros((t.size, 3))
-        w, r = 0.5, 1.5
+            return np.tile(_HOVER_AT, (t.size, 1)), np.zeros((t.size, 3))
+        r, w, height, climb = _HELIX
         ang = w * t + self.phase[rows]
-        p = np.stack([r * np.cos(ang), r * np.sin(ang), 2.0 + 0.1 * t], axis=1)
-        v = np.stack([-r * w * np.sin(ang), r * w * np.cos(ang), np.full_like(t, 0.1)], axis=1)
+        p = np.stack([r * np.cos(ang), r * np.sin(ang), height + climb * t], axis=1)
+        v = np.stack([-r * w * np.sin(ang), r * w * np.cos(ang), np.full_like(t, climb)], axis=1)
         return p, v
 
     def reset(self, mask: np.ndarray, rng: np.random.Generator) -> None:
@@ -305,96 +249,64 @@ class _Engine:
             self._u0[rows] = self.hover[rows, None]
             u0 = self._u0
         self.stepper.reset(mask, q0, rotor_speeds0=u0, vehicles=vehicles)
-        self.q[rows] = q0[rows]
         self.steps[rows] = 0
         self.last_action[rows] = 0.0
 
-    def speeds(self, a: np.ndarray) -> np.ndarray:
-        """Rotor speeds (B, n) of actions ``a`` (B, A) in [-1, 1] (into a buffer). The rate
-        controller reads the body rates of the last observation (:meth:`observe`, of the
-        current ``q``)."""
-        u = self._speeds
-        if self.action_mode == "rotor_speeds":
-            np.multiply(a, _SPEED_SPAN, out=u)
-            u += 1.0
-            u *= self.hover[:, None]
-            return u
-        omega = self.omega
-        j_omega = np.einsum("bij,bj->bi", self.inertia, omega)
-        moment = np.einsum("bij,bj->bi", self.inertia, _RATE_GAIN * (_MAX_RATE * a[:, 1:4] - omega))
-        moment += np.cross(omega, j_omega)
-        wrench = np.concatenate([(self.weight * (1.0 + a[:, 0]))[:, None], moment], axis=1)
-        squared = np.einsum("bij,bj->bi", self.alloc_pinv, wrench)
-        np.clip(squared, 0.0, (2.0 * self.hover[:, None]) ** 2, out=squared)
-        return np.sqrt(squared, out=u)
-
     def advance(self, actions: Any) -> None:
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, self.action_size):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_size}), got shape {a.shape}")
-        # One reduction; a sum that overflows from finite entries falls back to the exact check.
-        if not np.isfinite(np.add.reduce(a, axis=None)) and not np.isfinite(a).all():
-            raise ValueError("actions must be finite")
-        np.clip(a, -1.0, 1.0, out=self._action)
-        self.stepper.step(self.speeds(self._action), self.control_every, self.q)
+        """Step every environment under ``actions`` (B, A) in [-1, 1] (clipped): the kernel maps
+        them to rotor speeds (the rate controller reading the frame of the current state), the
+        stepper holds them over ``control_every`` steps."""
+        a = actions
+        if type(a) is not np.ndarray or a.dtype not in _FLOATS or not a.flags.c_contiguous:
+            try:
+                a = np.ascontiguousarray(a, dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"actions must be an array of numbers, got {type(actions).__name__}: {err}") from None
+        self.kernel.actions(
+            a, self.frame, self.hover, self.weight, self.inertia, self.alloc_pinv, self._action, self._speeds
+        )
+        self.stepper.step(self._speeds, self.control_every)
         if self.motor:
             self.stepper.read_rotor_speeds(self.rotor_speeds)
         self.steps += 1
         self.last_action, self._action = self._action, self.last_action
 
-    def observe(self) -> np.ndarray:
-        """Observations (B, obs_size) float32 (a new array); ``obs64`` (the unclipped float64
-        values) and its views ``e_p``, ``e_v``, ``r``, ``omega`` hold the parts."""
-        q, o = self.q, self.obs64
-        # One reduction decides whether any entry is non-finite (a stopped trajectory reads
-        # NaN); only then is q cleaned (in place: the next step overwrites it).
-        self._finite = bool(np.isfinite(np.add.reduce(q, axis=None)))
-        if not self._finite:
-            np.nan_to_num(q, copy=False)
-        if self.task == "track":
-            np.multiply(self.steps, self.control_every * self.sim.dt, out=self._time)
-            p, v = self.reference(self._time)
-            self._ref[:, 0:3], self._ref[:, 3:6] = p, v
-        np.subtract(q[:, 0:3], self._ref[:, 0:3], out=self.e_p)
-        np.subtract(q[:, 6:9], self._ref[:, 3:6], out=self.e_v)
-        eta = q[:, 3:6].T
-        np.cos(eta, out=self._cos)
-        np.sin(eta, out=self._sin)
-        _attitude(self.sequence, self._cos, self._sin, q[:, 9:12], o[:, 6:18])
-        na = self.action_size
-        o[:, 18 : 18 + na] = self.last_action
-        if self.motor:
-            m = o[:, 18 + na :]
-            np.divide(self.rotor_speeds, self.hover[:, None], out=m)
-            m -= 1.0
-            np.nan_to_num(m, copy=False)
-        return np.clip(o, -_OBS_BOUND, _OBS_BOUND, out=np.empty(o.shape, np.float32))
+    def read_frame(self) -> np.ndarray:
+        """The stepper's frame ``[p, v_world, R row-major, omega_body]`` (B, 18) into
+        :attr:`frame` (:meth:`fastrotor.Stepper.frame`: from the native state, NaN rows for
+        stopped trajectories) and return it."""
+        return self.stepper.frame(out=self.frame)
+
+    def observe(self, resetting: np.ndarray | None = None) -> np.ndarray:
+        """Observations (B, obs_size) float32 (a new array) of the current state; the rewards
+        and flags of the same evaluation are :meth:`outcome`'s. ``resetting`` (B,) bool: the
+        rows whose episode starts here (reward 0, neither flag)."""
+        f = self.read_frame()
+        b = self.num_envs
+        obs = np.empty((b, self.obs_size), np.float32)
+        reward, terminated, truncated = np.empty(b), np.empty(b, np.bool_), np.empty(b, np.bool_)
+        self.kernel.evaluate(
+            f,
+            self.hover,
+            self.rotor_speeds if self.motor else None,
+            self.last_action,
+            self.steps,
+            self.phase if self.task == "track" else None,
+            resetting,
+            obs,
+            reward,
+            terminated,
+            truncated,
+        )
+        self._outcome = (reward, terminated, truncated)
+        return obs
 
     def outcome(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Rewards (B,) float64, terminations and truncations (B,) bool (new arrays) of the
-        last :meth:`observe`: ``exp(-(|e_p| + 0.1 |e_v| + 0.05 |omega| + 0.01 |a|^2))``."""
-        o, sq, sums, absolute = self.obs64, self._squares, self._sums, self._abs
-        head = o[:, : sq.shape[1]]
-        np.multiply(head, head, out=sq)
-        np.matmul(sq, self._groups, out=sums)
-        np.sqrt(sums[:, :3], out=sums[:, :3])
-        cost = np.matmul(sums, self._weights)
-        reward = np.exp(np.negative(cost, out=cost), out=cost)
-        terminated = np.less(self.q[:, 2], 0.0)  # crashed
-        np.abs(self.e_p, out=absolute)
-        largest = np.maximum(absolute[:, 0], absolute[:, 1])
-        np.maximum(largest, absolute[:, 2], out=largest)
-        terminated |= largest > self.box  # outside
-        terminated |= self.r[:, 8] < self.cos_tilt  # tilted: R_33 = cos(body z, world z)
-        bad = ~np.isfinite(reward)
-        if bad.any():
-            terminated |= bad
-            reward[bad] = 0.0
-        if not self._finite:
-            terminated |= self.stepper.status != 0  # stopped (its row read NaN)
-        truncated = self.steps >= self.max_episode_steps
-        truncated &= ~terminated
-        return reward, terminated, truncated
+        """Rewards (B,) float64, terminations and truncations (B,) bool of the last
+        :meth:`observe` (module docs)."""
+        if self._outcome is None:
+            raise RuntimeError("outcome() needs an observe() first")
+        return self._outcome
 
 
 def _spaces(engine: _Engine) -> tuple[spaces.Box, spaces.Box]:
@@ -466,10 +378,8 @@ class _QuadVectorEnv(VectorEnv):
         resetting = bool(done.any())
         if resetting:
             e.reset(done, self.np_random)
-        obs = e.observe()
+        obs = e.observe(done if resetting else None)
         reward, terminated, truncated = e.outcome()
-        if resetting:
-            reward[done], terminated[done], truncated[done] = 0.0, False, False
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, {}
 

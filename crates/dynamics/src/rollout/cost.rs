@@ -69,6 +69,33 @@ impl Weights {
         Self::new(name, n, w)
     }
 
+    /// `e^T W e` for `e_i = a(i) - b[i]`, `W` 12 x 12 (`Q`, `Q_N`): [`Weights::quad`]'s sums in
+    /// its order (the same bits), with the size a constant, so that the loops unroll and the
+    /// sample's twelve lanes can stay in registers. The cost's terms measured 13-19 CPU-ns per
+    /// trajectory step (a tenth of the step); this form gained 4-8 % of a `cost=` rollout in
+    /// one interleaved run at load 6, within that run's noise (`benches/RESULTS.md`).
+    #[inline(always)]
+    fn quad12<L: Lane>(&self, a: &[L; 12], b: &[f64; 12]) -> L {
+        let w: &[f64; 144] = self.w[..144].try_into().expect("a 12 x 12 weight");
+        let mut acc = L::splat(0.0);
+        if self.diagonal {
+            for i in 0..12 {
+                let e = a[i] - L::splat(b[i]);
+                acc = (L::splat(w[i * 12 + i]) * e).mul_add(e, acc);
+            }
+        } else {
+            let e: [L; 12] = std::array::from_fn(|i| a[i] - L::splat(b[i]));
+            for i in 0..12 {
+                let mut row = L::splat(0.0);
+                for j in 0..12 {
+                    row = L::splat(w[i * 12 + j]).mul_add(e[j], row);
+                }
+                acc = e[i].mul_add(row, acc);
+            }
+        }
+        acc
+    }
+
     /// `e^T W e` for `e_i = a(i) - b[i]`.
     #[inline(always)]
     fn quad<L: Lane>(&self, a: impl Fn(usize) -> L, b: &[f64]) -> L {
@@ -182,11 +209,10 @@ impl QuadraticCost {
         let rows = self.reference.len() / 12;
         let r = if rows == 1 { 0 } else { k };
         let w = if k == steps { &self.q_final } else { &self.q };
-        w.quad(
-            #[inline(always)]
-            |i| q[i],
-            &self.reference[r * 12..r * 12 + 12],
-        )
+        let b: &[f64; 12] = self.reference[r * 12..r * 12 + 12]
+            .try_into()
+            .expect("12 values");
+        w.quad12(q, b)
     }
 
     /// `(u - u_ref)^T R (u - u_ref)`.
@@ -276,5 +302,62 @@ impl super::Simulator {
         sink.put(b, value);
         last.copy_from_slice(&samples[steps * 12..]);
         result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The 12-wide form of the state cost is the general one's sums in its order: bit for
+    /// bit, for full and diagonal weights, on doubles and (where the CPU has them) on lanes.
+    #[test]
+    fn quad12_is_quad_bit_for_bit() {
+        fn same<L: Lane>(w: &Weights, a: &[L; 12], b: &[f64; 12]) {
+            let (x, y) = (w.quad12(a, b).to_array(), w.quad(|i| a[i], b).to_array());
+            for l in 0..8 {
+                assert_eq!(
+                    x[l].to_bits(),
+                    y[l].to_bits(),
+                    "lane {l}: {} vs {}",
+                    x[l],
+                    y[l]
+                );
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for trial in 0..50 {
+            let full: Vec<f64> = {
+                let m: Vec<f64> = (0..144).map(|_| rng.random_range(-1.0..1.0)).collect();
+                (0..144)
+                    .map(|k| {
+                        (0..12)
+                            .map(|j| m[(k / 12) * 12 + j] * m[(k % 12) * 12 + j])
+                            .sum()
+                    })
+                    .collect()
+            };
+            let d: Vec<f64> = (0..12).map(|_| rng.random_range(0.0..3.0)).collect();
+            let weights = [
+                Weights::new("Q", 12, full).unwrap(),
+                Weights::diagonal("Q", &d).unwrap(),
+            ];
+            assert!(!weights[0].diagonal && weights[1].diagonal);
+            let b: [f64; 12] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+            let a: [f64; 12] = std::array::from_fn(|_| rng.random_range(-5.0..5.0));
+            for w in &weights {
+                same::<f64>(w, &a, &b);
+                #[cfg(target_arch = "x86_64")]
+                if crate::lanes::F64x4::supported() {
+                    use crate::lanes::F64x4;
+                    let lanes: [F64x4; 12] = std::array::from_fn(|i| {
+                        F64x4::from_fn(|l| a[i] * (1.0 + l as f64 * 0.25) - trial as f64 * 1e-3)
+                    });
+                    same::<F64x4>(w, &lanes, &b);
+                }
+            }
+        }
     }
 }

@@ -189,7 +189,8 @@ fn quat_avx2<const D: usize, const FX: bool>(
 
 /// The kernels with the effects of docs/design.md section 7 hold `[x, u]` in a state of
 /// [`SMALL_MOTOR_STATE`] components for up to 4 motors with the paper's sequence (the common
-/// quadrotor), else of [`MOTOR_STATE`] (any vehicle); the kernels without them, the paper's 12.
+/// quadrotor), of 12 with the paper's sequence and no motors (drag and wind alone), else of
+/// [`MOTOR_STATE`] (any vehicle); the kernels without them, the paper's 12.
 const SMALL_MOTOR_STATE: usize = 16;
 /// See [`SMALL_MOTOR_STATE`].
 const MOTOR_STATE: usize = 12 + MAX_MOTOR_ROTORS;
@@ -217,6 +218,10 @@ fn by_isa<M: LaneModel>(
         (false, true) => isa::<M, true, 12, false>(kernel, job, source, samples, speeds, outcomes),
         (false, false) => {
             isa::<M, false, 12, false>(kernel, job, source, samples, speeds, outcomes)
+        }
+        // Drag or wind without motors: the paper's 12 rows, no motor rows to carry.
+        (true, true) if motors == 0 => {
+            isa::<M, true, 12, true>(kernel, job, source, samples, speeds, outcomes)
         }
         (true, true) if motors + 12 <= SMALL_MOTOR_STATE => {
             isa::<M, true, SMALL_MOTOR_STATE, true>(kernel, job, source, samples, speeds, outcomes)

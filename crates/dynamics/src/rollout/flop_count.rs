@@ -10,11 +10,15 @@
 use std::cell::Cell;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+use super::inputs::RotorDrive;
 use super::kinematics::SequenceAxes;
+use super::lane_effects::EffectLanes;
 use super::lane_models::{
     EulerLagrangeLanes, LaneModel, NewtonEulerLanes, RevisedEulerLagrangeLanes, VehicleLanes,
 };
-use crate::lanes::Lane;
+use super::task::effect_drive_of;
+use crate::effects::{Drag, Motor};
+use crate::lanes::{Lane, Shuffle};
 use crate::models::{ModelKind, ModelOptions};
 use crate::scheme::ODE4;
 use crate::sequence::{EulerSequence, Trig};
@@ -61,6 +65,18 @@ pub struct ModelFlops {
     pub mixer: OpCounts,
     /// The conversion of a native state to canonical `q` (for each stored sample).
     pub to_q: OpCounts,
+    /// With every effect of docs/design.md section 7 on (`benches/effects_cost.py`'s vehicle:
+    /// a first-order motor per rotor, isotropic linear, parasitic and rotor drag, a wind), one
+    /// stage's motor pass (`EffectLanes::motor_drive`: the motor rates, the mixer of the motor
+    /// states and the rotor-drag sums `U`, `P`, `Q`), per trajectory: with motors the speeds
+    /// differ from lane to lane, so this mixer runs per chunk and stage, not once per task.
+    pub effects_drive: OpCounts,
+    /// The same stage's right-hand side with the drag and the wind (the wind itself, the same
+    /// for every trajectory, is evaluated once per stage for a whole task and not counted).
+    pub effects_derivative: OpCounts,
+    /// Flops of one `ode4` step of the effects kernel: four stages of sines, cosines, motor
+    /// pass and right-hand side, and the stage combinations of the 16-row state `[x, u]`.
+    pub effects_rk4_step: u64,
 }
 
 thread_local! {
@@ -171,6 +187,92 @@ impl Lane for Counted {
     }
 }
 
+/// One lane: nothing to move (the effects' glue asks for [`Shuffle`]).
+impl Shuffle for Counted {
+    fn gather3(a: Self, _b: Self, _c: Self) -> Self {
+        a
+    }
+    fn broadcast(self, _l: usize) -> Self {
+        self
+    }
+}
+
+/// What one stage of the effects kernel reads (see [`ModelFlops::effects_drive`]).
+struct EffectsWork<'a> {
+    vehicle: &'a VehicleLanes<Counted>,
+    options: &'a ModelOptions,
+    axes: &'a SequenceAxes,
+    effects: EffectLanes<Counted>,
+    /// The commands of the four rotors.
+    speeds: [Counted; 4],
+    wind: [Counted; 3],
+}
+
+impl EffectsWork<'_> {
+    /// One stage of model `M` at `z = [x, u]`, as the effects kernel takes it (`task.rs`,
+    /// `stage_derivative` under `effect_drive`): its sines and cosines, the motor pass, the
+    /// right-hand side with the drag; the counts of the motor pass and of the right-hand side.
+    fn stage<M: LaneModel>(&self, z: &[Counted; 16]) -> ([Counted; 16], [OpCounts; 3]) {
+        let x: [Counted; 12] = std::array::from_fn(|i| z[i]);
+        let t = Trig::of([x[3], x[4], x[5]]);
+        let mut zd = [Counted(0.0); 16];
+        let trig_ops = take();
+        let drive = effect_drive_of(
+            &self.effects,
+            self.vehicle,
+            |r| self.speeds[r],
+            &RotorDrive::zero(),
+            z,
+            &mut zd,
+            (12, 4),
+            self.options.rotor_acceleration,
+            self.wind,
+        );
+        let drive_ops = take();
+        let xd = M::derivative::<Counted, true>(
+            self.vehicle,
+            self.options,
+            self.axes,
+            &x,
+            &t,
+            &drive,
+            Some(&self.effects),
+        );
+        let derivative_ops = take();
+        zd[..12].copy_from_slice(&xd);
+        (zd, [trig_ops, drive_ops, derivative_ops])
+    }
+}
+
+/// Model `M`'s effects counts: one stage's motor pass and right-hand side (at `x`, the motor
+/// speeds `z[12..]`), and the flops of one `ode4` step of `z`.
+fn count_effects<M: LaneModel>(
+    work: &EffectsWork<'_>,
+    x: &[Counted; 12],
+    z: &[Counted; 16],
+) -> (OpCounts, OpCounts, u64) {
+    let mut at_x = *z;
+    at_x[..12].copy_from_slice(x);
+    take();
+    let (_, [_, drive, derivative]) = work.stage::<M>(&at_x);
+    take();
+    let mut total = OpCounts::default();
+    let _ = ODE4.step_lanes(0.01, z, |_, zi| {
+        let before = take();
+        let (zd, [t, d, r]) = work.stage::<M>(zi);
+        for ops in [before, t, d, r] {
+            total.add += ops.add;
+            total.mul += ops.mul;
+            total.fma += ops.fma;
+            total.div += ops.div;
+            total.other += ops.other;
+        }
+        zd
+    });
+    let rest = take();
+    (drive, derivative, total.flops() + rest.flops())
+}
+
 /// The work of each fast-kernel model, counted on one lane (see [`ModelFlops`]).
 ///
 /// ```
@@ -180,6 +282,10 @@ impl Lane for Counted {
 /// assert!(counts
 ///     .iter()
 ///     .all(|m| m.rk4_step == 4 * (m.trig.flops() + m.derivative.flops()) + 7 * 12 * 2));
+/// // With the effects: the motor pass too, and a state of 16 rows.
+/// assert!(counts.iter().all(|m| m.effects_rk4_step
+///     == 4 * (m.trig.flops() + m.effects_drive.flops() + m.effects_derivative.flops())
+///         + 7 * 16 * 2));
 /// ```
 pub fn flop_counts() -> Vec<ModelFlops> {
     let vehicle = Vehicle::paper();
@@ -189,6 +295,35 @@ pub fn flop_counts() -> Vec<ModelFlops> {
     let ax = SequenceAxes::new(EulerSequence::Zyx);
     let x: [Counted; 12] = std::array::from_fn(|i| Counted(0.01 * (i as f64 + 1.0)));
     let speeds = [470.0, 471.0, 472.0, 473.0].map(Counted);
+    // benches/effects_cost.py's vehicle.
+    let fx_vehicle = Vehicle {
+        motor: Motor {
+            time_constant: 0.03,
+            speed_min: 0.0,
+            speed_max: 900.0,
+        },
+        drag: Drag {
+            linear: [0.25; 3],
+            parasitic: [0.1, 0.1, 0.2],
+            rotor: [1e-4, 1e-4],
+        },
+        ..vehicle.clone()
+    };
+    let fx_work = EffectsWork {
+        vehicle: &p,
+        options: &options,
+        axes: &ax,
+        effects: EffectLanes::<Counted>::new(|_| &fx_vehicle),
+        speeds,
+        wind: [1.0, 0.5, 0.1].map(Counted),
+    };
+    let z: [Counted; 16] = std::array::from_fn(|i| {
+        if i < 12 {
+            x[i]
+        } else {
+            Counted(460.0 + i as f64)
+        }
+    });
     ModelKind::ALL
         .into_iter()
         .map(|model| {
@@ -242,6 +377,14 @@ pub fn flop_counts() -> Vec<ModelFlops> {
                 }
             });
             let rk4_step = take().flops();
+            let (effects_drive, effects_derivative, effects_rk4_step) = match model {
+                ModelKind::NewtonEuler => count_effects::<NewtonEulerLanes>(&fx_work, &x, &z),
+                ModelKind::EulerLagrange => count_effects::<EulerLagrangeLanes>(&fx_work, &x, &z),
+                ModelKind::RevisedEulerLagrange => {
+                    count_effects::<RevisedEulerLagrangeLanes>(&fx_work, &x, &z)
+                }
+                ModelKind::NewtonEulerQuat => unreachable!("no lane model"),
+            };
             ModelFlops {
                 model,
                 trig,
@@ -249,6 +392,9 @@ pub fn flop_counts() -> Vec<ModelFlops> {
                 rk4_step,
                 mixer,
                 to_q,
+                effects_drive,
+                effects_derivative,
+                effects_rk4_step,
             }
         })
         .collect()

@@ -11,6 +11,10 @@
 //! moment:       -P x (D v_a) + Q omega                            (the rotor drag's, about the centre of mass)
 //! ```
 //!
+//! With every rotor in the body's `xy` plane (`r_z = 0`: [`EffectLanes::planar`]) `P_z = 0` and
+//! `S(r_i) D S(r_i) = [[-k_z r_y^2, k_z r_x r_y, 0], [k_z r_x r_y, -k_z r_x^2, 0], [0, 0,
+//! -k_d (r_x^2 + r_y^2)]]`: the zero products are skipped.
+//!
 //! Every parameter is held per lane ([`EffectLanes`]), so each trajectory of a batch may fly its
 //! own motor and drag coefficients; the wind is per trajectory too ([`WindLanes`]). The algebra
 //! differs from the reference by rounding only (fused multiply-adds, `1 / tau_m` multiplied
@@ -68,6 +72,13 @@ pub struct EffectLanes<L: Lane> {
     /// Every lane flies in calm air (set by the task from its [`WindLanes`]; `false` is always
     /// right): `v_a = v`, no rotation of the wind.
     pub calm: bool,
+    /// Every lane's rotors all lie in the body's `xy` plane (`r_z = 0`, the common multirotor):
+    /// then `P_z = 0` and `S(r_i) D S(r_i)` has no `(0,2)`, `(1,2)` entries, so the rotor sums
+    /// take 2 + 4 fused multiply-adds per rotor, not 3 + 6, and `omega x P`, `P x (D v_a)` and
+    /// `Q omega` skip their zero products ([`EffectLanes::body_drag`]). The skipped products
+    /// are exact zeros: the results are the general form's, bit for bit (up to the sign of a
+    /// zero), for finite speeds and rates.
+    pub planar: bool,
     /// Per rotor: its hub `r_i`, m.
     pub hubs: Vec<Vec3<L>>,
     /// Per rotor: `S(r_i) D S(r_i)`, a symmetric matrix, as its six entries [`SYMMETRIC`]
@@ -126,6 +137,7 @@ impl<L: Lane> EffectLanes<L> {
                 a[0] == a[1] && a[1] == a[2]
             }),
             calm: false,
+            planar: (0..L::W).all(|l| vehicle(l).rotors.iter().all(|r| r.position.z == 0.0)),
             hubs: (0..n)
                 .map(|i| std::array::from_fn(|j| L::from_fn(|l| vehicle(l).rotors[i].position[j])))
                 .collect(),
@@ -165,6 +177,16 @@ impl<L: Lane> EffectLanes<L> {
     fn add_rotor(&self, i: usize, u: L, drive: &mut Drive<L>, q: &mut [L; 6]) {
         let (r, rate) = (&self.hubs[i], &self.hub_rates[i]);
         drive.speed_sum = drive.speed_sum + u;
+        if self.planar {
+            // r_z = 0: P_z and Q's (0,2), (1,2) entries stay zero.
+            for j in 0..2 {
+                drive.speed_moment[j] = r[j].mul_add(u, drive.speed_moment[j]);
+            }
+            for e in [0, 1, 3, 5] {
+                q[e] = rate[e].mul_add(u, q[e]);
+            }
+            return;
+        }
         for j in 0..3 {
             drive.speed_moment[j] = r[j].mul_add(u, drive.speed_moment[j]);
         }
@@ -273,13 +295,41 @@ impl<L: Lane> EffectLanes<L> {
             return self.any_parasitic.then_some((body_force, None));
         }
         let p = drive.speed_moment;
-        let hub = axpy(v_a, drive.speed_sum, &cross(omega, &p));
+        let omega_x_p = if self.planar {
+            // `cross` with p_z = 0 (the same operations, the zero products left out).
+            [
+                -(omega[2] * p[1]),
+                omega[2] * p[0],
+                omega[0].mul_add(p[1], -(omega[1] * p[0])),
+            ]
+        } else {
+            cross(omega, &p)
+        };
+        let hub = axpy(v_a, drive.speed_sum, &omega_x_p);
         let mut d_va = [L::splat(0.0); 3];
         for j in 0..3 {
             d_va[j] = self.rotor[j] * v_a[j];
             body_force[j] = (-self.rotor[j]).mul_add(hub[j], body_force[j]);
         }
-        let moment = sub(&mat_vec(&drive.rotor_drag_rate, omega), &cross(&p, &d_va));
+        let (q_omega, p_x_d_va) = if self.planar {
+            // `mat_vec` with Q's (0,2), (1,2) entries zero and `cross` with p_z = 0.
+            let q = &drive.rotor_drag_rate;
+            (
+                [
+                    q[1][0].mul_add(omega[1], q[0][0] * omega[0]),
+                    q[1][1].mul_add(omega[1], q[0][1] * omega[0]),
+                    q[2][2] * omega[2],
+                ],
+                [
+                    p[1] * d_va[2],
+                    -(p[0] * d_va[2]),
+                    p[0].mul_add(d_va[1], -(p[1] * d_va[0])),
+                ],
+            )
+        } else {
+            (mat_vec(&drive.rotor_drag_rate, omega), cross(&p, &d_va))
+        };
+        let moment = sub(&q_omega, &p_x_d_va);
         Some((body_force, Some(moment)))
     }
 }

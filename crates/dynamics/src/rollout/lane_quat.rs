@@ -38,7 +38,7 @@ pub(super) const NATIVE: usize = 13;
 
 /// `R(quat / |quat|)` (columns) of `quat = (w, x, y, z)` per lane, as `newton_euler_quat::rotation`.
 #[inline(always)]
-fn rotation<L: Lane>(q: [L; 4]) -> [Vec3<L>; 3] {
+pub(super) fn rotation<L: Lane>(q: [L; 4]) -> [Vec3<L>; 3] {
     let [w, x, y, z] = q;
     let s = L::splat(2.0) / q[3].mul_add(q[3], q[2].mul_add(q[2], q[1].mul_add(q[1], w * w)));
     let one = L::splat(1.0);
@@ -104,6 +104,19 @@ pub(super) fn derivative<L: Lane, const FX: bool>(
         omega_dot[1],
         omega_dot[2],
     ]
+}
+
+/// The quaternion (rows `3..7`) of a state divided by its norm, as `NewtonEulerQuat::step`
+/// after each step (the task's and the stepper's, `stepping.rs`).
+#[inline(always)]
+pub(super) fn renormalize<L: Lane, const D: usize>(x: &mut [L; D]) {
+    let q = [x[3], x[4], x[5], x[6]];
+    let norm = q[3]
+        .mul_add(q[3], q[2].mul_add(q[2], q[1].mul_add(q[1], q[0] * q[0])))
+        .sqrt();
+    for i in 3..7 {
+        x[i] = x[i] / norm;
+    }
 }
 
 /// The task of `task.rs` for `"ne-quat"`: the job's trajectories `first ..`, a state of `D`
@@ -329,14 +342,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                     zd
                 },
             );
-            // The quaternion renormalized, as `NewtonEulerQuat::step`.
-            let q = [next[3], next[4], next[5], next[6]];
-            let norm = q[3]
-                .mul_add(q[3], q[2].mul_add(q[2], q[1].mul_add(q[1], q[0] * q[0])))
-                .sqrt();
-            for i in 3..7 {
-                next[i] = next[i] / norm;
-            }
+            renormalize(&mut next);
             x[c] = next;
         }
         if keep {

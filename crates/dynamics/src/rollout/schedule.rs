@@ -17,7 +17,10 @@ use crate::lanes::Lane;
 pub(super) const GROUP: usize = 8;
 /// Memory streams per task (measured on the machine of `benches/RESULTS.md`, B = 8192 stored,
 /// AVX-512: 16 of them 63 M steps/s, 32: 71 M, 64: 45 M; with per-trajectory held inputs
-/// stored, 64 streams 30-34 M, 32 streams 37-40 M).
+/// stored, 64 streams 30-34 M, 32 streams 37-40 M). Read streams alone do not count: with
+/// nothing stored (record final, `cost=`) the per-trajectory inputs were as fast from a
+/// cache-hot row as from the array and with no software prefetch as with it (session 7,
+/// `benches/RESULTS.md`), so those tasks take [`GROUP`] chunks as a shared input's do.
 const STREAMS: usize = 32;
 
 /// One task, compiled for an instruction set: trajectories `first ..` of the job, their
@@ -43,15 +46,16 @@ pub(super) fn run_tasks<L: Lane>(
     let per_speeds = speeds.len() / batch;
     // Two tasks per thread or more (a task evaluates a shared input once per step for all its
     // chunks, so fewer, larger tasks cost less), at most GROUP chunks each, and at most STREAMS
-    // memory streams: a stored trajectory is an output stream, a per-trajectory input an input
-    // stream, and more streams than the hardware prefetcher follows make every access wait
-    // for its cache line.
+    // memory streams: a stored trajectory is an output stream, a per-trajectory input beside
+    // it an input stream, and more streams than the hardware prefetcher follows make every
+    // access wait for its cache line (input streams alone measured no limit, see STREAMS).
     let threads = if super::sequential() {
         1
     } else {
         rayon::current_num_threads().max(1)
     };
-    let streams = usize::from(job.record != Record::Final) + usize::from(!source.shared());
+    let stored = usize::from(job.record != Record::Final);
+    let streams = stored * (1 + usize::from(!source.shared()));
     let most = match streams {
         0 => GROUP,
         s => (STREAMS / (s * L::W)).clamp(1, GROUP),
