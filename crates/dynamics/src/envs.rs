@@ -57,6 +57,9 @@
 //! - rows being reset (`resetting`, the next-step autoreset): reward 0, neither flag (their
 //!   observation is their episode's first).
 
+// Per-row loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
+#![allow(clippy::needless_range_loop)]
+
 use rayon::prelude::*;
 
 use crate::error::{Error, Result, G};
@@ -317,17 +320,16 @@ fn mat3_vec(m: &[f64], v: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// The frame row `b` as it is read (a copy): the rest row for a stopped one (a non-finite
-/// value: `x * 0` is 0 for every finite `x`, NaN for the others), and whether it was.
-#[inline]
-fn frame_row(frame: &[f64], b: usize) -> ([f64; FRAME], bool) {
-    let row = &frame[b * FRAME..(b + 1) * FRAME];
-    let mut o = REST;
-    let finite = row.iter().fold(0.0, |acc, &x| acc + x * 0.0) == 0.0;
-    if finite {
-        o.copy_from_slice(row);
-    }
-    (o, !finite)
+/// The frame row `b` as it is read: the rest row for a stopped one (one with a non-finite
+/// value), and whether it was. The check is an `&` over every value (no short-circuit, no
+/// chain of sums), the row is not copied.
+#[inline(always)]
+fn frame_row(frame: &[f64], b: usize) -> (&[f64; FRAME], bool) {
+    let row: &[f64; FRAME] = frame[b * FRAME..(b + 1) * FRAME]
+        .try_into()
+        .expect("a frame row is FRAME values");
+    let finite = row.iter().fold(true, |ok, x| ok & x.is_finite());
+    (if finite { row } else { &REST }, !finite)
 }
 
 /// Rotor speeds (B x n) of the actions (B x A) into `speeds`, the clipped actions into
@@ -361,7 +363,15 @@ pub fn map_actions<T: Copy + Into<f64> + Sync>(
     }
     check_len("applied", applied.len(), b, na, "batch x action size")?;
     check_len("speeds", speeds.len(), b, n, "batch x n_rotors")?;
-    if let Some(k) = actions.iter().position(|&x| !x.into().is_finite()) {
+    // A branch-free pass first (it vectorizes), the search only on failure.
+    if !actions
+        .iter()
+        .fold(true, |ok, &x| ok & x.into().is_finite())
+    {
+        let k = actions
+            .iter()
+            .position(|&x| !x.into().is_finite())
+            .unwrap_or(0);
         return Err(Error::invalid(
             "actions",
             "finite values",
@@ -374,11 +384,15 @@ pub fn map_actions<T: Copy + Into<f64> + Sync>(
         ));
     }
     let work = |first: usize, (applied, speeds): (&mut [f64], &mut [f64])| {
-        let rows = applied.chunks_exact_mut(na).zip(speeds.chunks_exact_mut(n));
-        for (k, (ap, u)) in rows.enumerate() {
+        for k in 0..applied.len() / na {
             let row = first + k;
-            for (x, &y) in ap.iter_mut().zip(&actions[row * na..(row + 1) * na]) {
-                *x = clip_action(y.into());
+            let (ap, u) = (
+                &mut applied[k * na..(k + 1) * na],
+                &mut speeds[k * n..(k + 1) * n],
+            );
+            let a = &actions[row * na..(row + 1) * na];
+            for i in 0..na {
+                ap[i] = clip_action(a[i].into());
             }
             act_row(spec, vehicles, frame, row, ap, u);
         }
@@ -400,8 +414,8 @@ fn act_row(spec: &EnvSpec, v: &EnvVehicles<'_>, frame: &[f64], b: usize, a: &[f6
     let hover = v.hover[b];
     match spec.action_mode {
         ActionMode::RotorSpeeds => {
-            for (u, &x) in u.iter_mut().zip(a) {
-                *u = (x * SPEED_SPAN + 1.0) * hover;
+            for i in 0..u.len() {
+                u[i] = (a[i] * SPEED_SPAN + 1.0) * hover;
             }
         }
         ActionMode::Ctbr => {
@@ -486,12 +500,10 @@ pub fn evaluate(spec: &EnvSpec, input: &StepInputs<'_>, out: StepOutputs<'_>) ->
     let cos_tilt = spec.max_tilt.cos();
     type Chunk<'c> = (&'c mut [f32], &'c mut [f64], &'c mut [bool], &'c mut [bool]);
     let work = |first: usize, (obs, reward, terminated, truncated): Chunk<'_>| {
-        let rows = obs
-            .chunks_exact_mut(no)
-            .zip(reward.iter_mut())
-            .zip(terminated.iter_mut().zip(truncated.iter_mut()));
-        for (k, ((o, r), (te, tr))) in rows.enumerate() {
-            (*r, *te, *tr) = evaluate_row(spec, input, cos_tilt, first + k, o);
+        for k in 0..reward.len() {
+            let o = &mut obs[k * no..(k + 1) * no];
+            (reward[k], terminated[k], truncated[k]) =
+                evaluate_row(spec, input, cos_tilt, first + k, o);
         }
     };
     let StepOutputs {
@@ -527,32 +539,35 @@ fn evaluate_row(
     b: usize,
     obs: &mut [f32],
 ) -> (f64, bool, bool) {
-    let (mut o, stopped) = frame_row(input.frame, b);
+    let (o, stopped) = frame_row(input.frame, b);
     let below = o[2] < 0.0; // below the ground
     let steps = input.steps[b];
     let phase = input.phase.get(b).copied().unwrap_or(0.0);
     let (p_ref, v_ref) = spec.task.reference(steps as f64 * spec.step_time, phase);
-    for k in 0..3 {
-        o[k] -= p_ref[k]; // e_p
-        o[3 + k] -= v_ref[k]; // e_v
-    }
+    let e_p = [o[0] - p_ref[0], o[1] - p_ref[1], o[2] - p_ref[2]];
+    let e_v = [o[3] - v_ref[0], o[4] - v_ref[1], o[5] - v_ref[2]];
     let na = spec.action_size();
     let a = &input.last_action[b * na..(b + 1) * na];
     let put = |x: f64| x.clamp(-OBS_BOUND, OBS_BOUND) as f32;
+    // Index loops over fixed lengths: per-row iterator adaptors (zip) can stay out of line.
     let (head, tail) = obs.split_at_mut(FRAME);
-    for (d, &x) in head.iter_mut().zip(o.iter()) {
-        *d = put(x);
+    for k in 0..3 {
+        head[k] = put(e_p[k]);
+        head[3 + k] = put(e_v[k]);
     }
-    let (actions, motors) = tail.split_at_mut(na);
-    for (d, &x) in actions.iter_mut().zip(a) {
-        *d = put(x);
+    for k in 6..FRAME {
+        head[k] = put(o[k]);
+    }
+    for k in 0..na {
+        tail[k] = put(a[k]);
     }
     if let Some(u) = input.rotor_speeds {
         let n = spec.n_rotors;
+        let (u, motors) = (&u[b * n..(b + 1) * n], &mut tail[na..na + n]);
         let hover = input.hover[b];
-        for (d, &x) in motors.iter_mut().zip(&u[b * n..(b + 1) * n]) {
-            let relative = x / hover - 1.0;
-            *d = put(if relative.is_nan() { 0.0 } else { relative });
+        for i in 0..n {
+            let relative = u[i] / hover - 1.0;
+            motors[i] = put(if relative.is_nan() { 0.0 } else { relative });
         }
     }
     if input.resetting.is_some_and(|r| r[b]) {
@@ -560,12 +575,12 @@ fn evaluate_row(
     }
     let squares = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
     let [wp, wv, ww, wa] = REWARD_WEIGHTS;
-    let cost = wp * squares(&o[0..3]).sqrt()
-        + wv * squares(&o[3..6]).sqrt()
+    let cost = wp * squares(&e_p).sqrt()
+        + wv * squares(&e_v).sqrt()
         + ww * squares(&o[15..FRAME]).sqrt()
         + wa * squares(a);
     let reward = (-cost).exp();
-    let outside = o[0].abs().max(o[1].abs()).max(o[2].abs()) > spec.box_half_width;
+    let outside = e_p[0].abs().max(e_p[1].abs()).max(e_p[2].abs()) > spec.box_half_width;
     let terminated = stopped || below || outside || o[14] < cos_tilt || !reward.is_finite();
     let reward = if reward.is_finite() { reward } else { 0.0 };
     let truncated = !terminated && steps >= 0 && steps as u64 >= spec.max_episode_steps;

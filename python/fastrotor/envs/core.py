@@ -71,6 +71,10 @@ _ACTION_MODES = ("rotor_speeds", "ctbr")
 _OBS_BOUND = 100.0
 _HOVER_AT = (0.0, 0.0, 2.0)  # the hover task's set point, m
 _HELIX = (1.5, 0.5, 2.0, 0.1)  # the track task's helix: radius m, rate rad/s, height m, climb m/s
+# An episode's start: the reference plus offsets drawn uniformly within these half-widths, in q's
+# order: position (m), angles (rad), velocity (m/s), rates (rad/s).
+_START_HALF_WIDTH = np.array([0.5] * 3 + [0.3] * 3 + [0.5] * 6)
+_HOVER_POINT = np.array(_HOVER_AT)
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
@@ -197,7 +201,7 @@ class _Engine:
     def reference(self, t: np.ndarray, rows: Any = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """``p_ref`` and ``p_dot_ref`` (len(t), 3) at times ``t`` of the environments ``rows``."""
         if self.task == "hover":
-            return np.tile(_HOVER_AT, (t.size, 1)), np.zeros((t.size, 3))
+            return np.broadcast_to(_HOVER_AT, (t.size, 3)), np.broadcast_to(0.0, (t.size, 3))
         r, w, height, climb = _HELIX
         ang = w * t + self.phase[rows]
         p = np.stack([r * np.cos(ang), r * np.sin(ang), height + climb * t], axis=1)
@@ -206,20 +210,28 @@ class _Engine:
 
     def reset(self, mask: np.ndarray, rng: np.random.Generator) -> None:
         """New episodes for the environments in ``mask``; only their rows are touched (the
-        generator's draws, in this order: helix phases, positions, angles, velocities, rates,
-        then each randomized field)."""
+        generator's draws, in this order: helix phases (one per reset row), the start offsets
+        from the reference (one ``(rows, 12)`` draw, row by row in ``q``'s order: position,
+        angles, velocity, rates, within :data:`_START_HALF_WIDTH`), then each randomized
+        field)."""
         rows = np.flatnonzero(mask)
         n = rows.size
         if n == 0:
             return
         if self.task == "track":
             self.phase[rows] = rng.uniform(-np.pi, np.pi, n)
-        p_ref, v_ref = self.reference(np.zeros(n), rows)
+        # Uniform in [-w, w) (the generator's random() in [0, 1), scaled: one draw for all).
+        start = rng.random((n, 12))
+        start *= 2.0 * _START_HALF_WIDTH
+        start -= _START_HALF_WIDTH
+        if self.task == "hover":
+            start[:, 0:3] += _HOVER_POINT
+        else:
+            p_ref, v_ref = self.reference(np.zeros(n), rows)
+            start[:, 0:3] += p_ref
+            start[:, 6:9] += v_ref
         q0 = self._q0
-        q0[rows, 0:3] = p_ref + rng.uniform(-0.5, 0.5, (n, 3))
-        q0[rows, 3:6] = rng.uniform(-0.3, 0.3, (n, 3))
-        q0[rows, 6:9] = v_ref + rng.uniform(-0.5, 0.5, (n, 3))
-        q0[rows, 9:12] = rng.uniform(-0.5, 0.5, (n, 3))
+        q0[rows] = start
         vehicles = None
         if self.randomize:
             fields = {
