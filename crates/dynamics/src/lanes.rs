@@ -102,6 +102,42 @@ pub(crate) trait Shuffle: Lane {
     fn gather3(a: Self, b: Self, c: Self) -> Self;
     /// Every lane: lane `l` of `self` (`l < W`).
     fn broadcast(self, l: usize) -> Self;
+
+    /// Four vectors from `W` rows of four (rows `W..` unread): lane `l` of vector `i` is
+    /// `rows[l][i]`, a transpose (an in-register 8 x 4 one on [`F64x8`], no trip through the
+    /// stack). Pure data movement: the same bits however it is done.
+    #[inline(always)]
+    fn from_rows4(rows: [&[f64; 4]; 8]) -> [Self; 4] {
+        let mut cols = [[0.0; 8]; 4];
+        for l in 0..Self::W {
+            for i in 0..4 {
+                cols[i][l] = rows[l][i];
+            }
+        }
+        [
+            Self::load(&cols[0]),
+            Self::load(&cols[1]),
+            Self::load(&cols[2]),
+            Self::load(&cols[3]),
+        ]
+    }
+
+    /// The inverse for twelve: `out[at[l] + i] = q[i]`'s lane `l`, for each lane `l < W` and
+    /// `i < 12` (each lane's twelve values one row; an in-register 8 x 12 transpose and two
+    /// stores a row on [`F64x8`]). Panics if a row does not fit in `out`.
+    #[inline(always)]
+    fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
+        let mut cols = [[0.0; 8]; 12];
+        for i in 0..12 {
+            q[i].store(&mut cols[i]);
+        }
+        for l in 0..Self::W {
+            let row = &mut out[at[l]..at[l] + 12];
+            for i in 0..12 {
+                row[i] = cols[i][l];
+            }
+        }
+    }
 }
 
 /// Bits `0..W` set.
@@ -323,6 +359,95 @@ mod x86 {
         fn broadcast(self, l: usize) -> Self {
             unsafe { Self(_mm512_permutexvar_pd(_mm512_set1_epi64(l as i64), self.0)) }
         }
+        #[inline(always)]
+        fn from_rows4(rows: [&[f64; 4]; 8]) -> [Self; 4] {
+            unsafe {
+                let row = |l: usize| _mm256_loadu_pd(rows[l].as_ptr());
+                let pair = |a: usize, b: usize| {
+                    _mm512_insertf64x4::<1>(_mm512_castpd256_pd512(row(a)), row(b))
+                };
+                // a_k = rows k and k + 4: unpacking pairs gives (k, k + 1) of rotors 0 / 2
+                // (lo) and 1 / 3 (hi), then PAIRS_LO / PAIRS_HI join them.
+                let (a0, a1, a2, a3) = (pair(0, 4), pair(1, 5), pair(2, 6), pair(3, 7));
+                let (t0, t1) = (_mm512_unpacklo_pd(a0, a1), _mm512_unpackhi_pd(a0, a1));
+                let (t2, t3) = (_mm512_unpacklo_pd(a2, a3), _mm512_unpackhi_pd(a2, a3));
+                let (lo, hi) = (pairs_lo(), pairs_hi());
+                [
+                    Self(_mm512_permutex2var_pd(t0, lo, t2)),
+                    Self(_mm512_permutex2var_pd(t1, lo, t3)),
+                    Self(_mm512_permutex2var_pd(t0, hi, t2)),
+                    Self(_mm512_permutex2var_pd(t1, hi, t3)),
+                ]
+            }
+        }
+        #[inline(always)]
+        fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
+            for l in 0..8 {
+                assert!(
+                    at[l] + 12 <= out.len(),
+                    "row {l} past the end of the output"
+                );
+            }
+            unsafe {
+                let (lo, hi) = (pairs_lo(), pairs_hi());
+                let unpack = |a: usize, b: usize| {
+                    (
+                        _mm512_unpacklo_pd(q[a].0, q[b].0),
+                        _mm512_unpackhi_pd(q[a].0, q[b].0),
+                    )
+                };
+                // Components 0..8: v_k, w_k hold lanes k | k + 4 of components 0..4 and
+                // 4..8 (256-bit halves); their halves joined make the rows.
+                let (u0, u1) = unpack(0, 1);
+                let (u2, u3) = unpack(2, 3);
+                let (u4, u5) = unpack(4, 5);
+                let (u6, u7) = unpack(6, 7);
+                let v = [
+                    _mm512_permutex2var_pd(u0, lo, u2),
+                    _mm512_permutex2var_pd(u1, lo, u3),
+                    _mm512_permutex2var_pd(u0, hi, u2),
+                    _mm512_permutex2var_pd(u1, hi, u3),
+                ];
+                let w = [
+                    _mm512_permutex2var_pd(u4, lo, u6),
+                    _mm512_permutex2var_pd(u5, lo, u7),
+                    _mm512_permutex2var_pd(u4, hi, u6),
+                    _mm512_permutex2var_pd(u5, hi, u7),
+                ];
+                // Components 8..12: x_k holds lanes k | k + 4 of them.
+                let (u8, u9) = unpack(8, 9);
+                let (u10, u11) = unpack(10, 11);
+                let x = [
+                    _mm512_permutex2var_pd(u8, lo, u10),
+                    _mm512_permutex2var_pd(u9, lo, u11),
+                    _mm512_permutex2var_pd(u8, hi, u10),
+                    _mm512_permutex2var_pd(u9, hi, u11),
+                ];
+                let ptr = out.as_mut_ptr();
+                for k in 0..4 {
+                    let (first, second) = (k, k + 4);
+                    let row_lo = _mm512_shuffle_f64x2::<0x44>(v[k], w[k]);
+                    let row_hi = _mm512_shuffle_f64x2::<0xEE>(v[k], w[k]);
+                    _mm512_storeu_pd(ptr.add(at[first]), row_lo);
+                    _mm512_storeu_pd(ptr.add(at[second]), row_hi);
+                    _mm256_storeu_pd(ptr.add(at[first] + 8), _mm512_castpd512_pd256(x[k]));
+                    _mm256_storeu_pd(ptr.add(at[second] + 8), _mm512_extractf64x4_pd::<1>(x[k]));
+                }
+            }
+        }
+    }
+
+    /// Of two vectors `a`, `b` each holding pairs `(a_j, a_j')` in 128-bit lanes: elements
+    /// 0, 1 of `a`, 0, 1 of `b`, 4, 5 of `a`, 4, 5 of `b` (`_mm512_permutex2var_pd` indices).
+    #[inline(always)]
+    unsafe fn pairs_lo() -> __m512i {
+        unsafe { _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13) }
+    }
+
+    /// As [`pairs_lo`], elements 2, 3 and 6, 7.
+    #[inline(always)]
+    unsafe fn pairs_hi() -> __m512i {
+        unsafe { _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15) }
     }
 
     impl Lane for F64x4 {
@@ -400,6 +525,53 @@ mod x86 {
                     _ => _mm256_permute4x64_pd::<0xFF>(self.0),
                 })
             }
+        }
+        #[inline(always)]
+        fn from_rows4(rows: [&[f64; 4]; 8]) -> [Self; 4] {
+            unsafe {
+                let row = |l: usize| _mm256_loadu_pd(rows[l].as_ptr());
+                let [a, b, c, d] = transpose4([row(0), row(1), row(2), row(3)]);
+                [Self(a), Self(b), Self(c), Self(d)]
+            }
+        }
+        #[inline(always)]
+        fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
+            for l in 0..4 {
+                assert!(
+                    at[l] + 12 <= out.len(),
+                    "row {l} past the end of the output"
+                );
+            }
+            unsafe {
+                let ptr = out.as_mut_ptr();
+                for c in [0, 4, 8] {
+                    let rows = transpose4([q[c].0, q[c + 1].0, q[c + 2].0, q[c + 3].0]);
+                    for l in 0..4 {
+                        _mm256_storeu_pd(ptr.add(at[l] + c), rows[l]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The 4 x 4 transpose: lane `j` of result `i` is lane `i` of `v[j]`.
+    #[inline(always)]
+    unsafe fn transpose4(v: [__m256d; 4]) -> [__m256d; 4] {
+        unsafe {
+            let (t0, t1) = (
+                _mm256_unpacklo_pd(v[0], v[1]),
+                _mm256_unpackhi_pd(v[0], v[1]),
+            );
+            let (t2, t3) = (
+                _mm256_unpacklo_pd(v[2], v[3]),
+                _mm256_unpackhi_pd(v[2], v[3]),
+            );
+            [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+            ]
         }
     }
 }
@@ -520,6 +692,43 @@ fn libm_lanes<L: Lane>(x: L, sin: L, cos: L, small: u32) -> (L, L) {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
+
+    /// `from_rows4` and `to_rows12` move every value to its lane and row and nothing else: the
+    /// vector types' transposes against the definitions, each value distinct (a wrong row,
+    /// lane or component fails), rows at scattered offsets, the rest of `out` untouched.
+    fn transposes<L: Shuffle>() {
+        let rows: [[f64; 4]; 8] =
+            std::array::from_fn(|l| std::array::from_fn(|i| (10 * l + i) as f64));
+        let got = L::from_rows4(std::array::from_fn(|l| &rows[l]));
+        for i in 0..4 {
+            let a = got[i].to_array();
+            for l in 0..L::W {
+                assert_eq!(a[l], rows[l][i], "from_rows4 rotor {i} lane {l}");
+            }
+        }
+        let q: [L; 12] = std::array::from_fn(|i| L::from_fn(|l| (100 * l + i) as f64 + 0.5));
+        // Lanes in scrambled order, rows not adjacent.
+        let at = [37, 5, 70, 20, 100, 53, 120, 85];
+        let mut out = vec![-1.0; 140];
+        L::to_rows12(&q, &mut out, &at);
+        let mut expect = vec![-1.0; 140];
+        for l in 0..L::W {
+            for i in 0..12 {
+                expect[at[l] + i] = (100 * l + i) as f64 + 0.5;
+            }
+        }
+        assert_eq!(out, expect, "to_rows12 with rows at {at:?}");
+    }
+
+    #[test]
+    fn transposes_move_each_value_to_its_lane() {
+        if F64x8::supported() {
+            transposes::<F64x8>();
+        }
+        if F64x4::supported() {
+            transposes::<F64x4>();
+        }
+    }
 
     fn ulps(a: f64, b: f64) -> f64 {
         let scale = b.abs().max(f64::MIN_POSITIVE);

@@ -160,6 +160,84 @@ fn fast_kernels_are_deterministic() {
     }
 }
 
+/// Per-trajectory held rows (read straight into lanes, the samples written row by row) give each
+/// trajectory exactly what it gets alone (its rows asked one by one), stored, final and as a
+/// cost, on every fast kernel and 1 and 2 threads: B = 37 (a partial last chunk), N = 41 (odd),
+/// every row distinct, so a row read from the wrong trajectory, lane or step, or a sample
+/// written to the wrong place, fails.
+#[test]
+fn per_trajectory_held_rows_equal_each_trajectory_alone() {
+    use fastrotor_dynamics::rollout::{QuadraticCost, Weights};
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let (batch, steps) = (37, 41);
+    let veh = Vehicle::paper();
+    let q0: Vec<State> = (0..batch)
+        .map(|_| near_centre_state(&mut rng, EulerSequence::Zyx) * 0.3)
+        .collect();
+    let data: Vec<f64> = (0..batch * steps * 4)
+        .map(|_| veh.hover_speed() * rng.random_range(0.9..1.1))
+        .collect();
+    let held = HeldBatch::new(&data, batch, steps, 4).unwrap();
+    let d: Vec<f64> = (0..12).map(|i| 1.0 + i as f64 / 7.0).collect();
+    let cost = QuadraticCost::new(
+        Weights::diagonal("Q", &d).unwrap(),
+        Weights::diagonal("Q_final", &d).unwrap(),
+        Weights::diagonal("R", &[1e-3, 2e-3, 3e-3, 4e-3]).unwrap(),
+        vec![0.1; 12],
+        vec![veh.hover_speed(); 4],
+    )
+    .unwrap();
+    for model in ModelKind::ALL {
+        for record in [Record::All, Record::Final] {
+            let sim = Simulator::new(
+                veh.clone(),
+                config(model, Scheme::Ode4, EulerSequence::Zyx, record),
+            )
+            .unwrap();
+            for &k in &fast_kernels() {
+                let fast = sim.clone().with_kernel(k).unwrap();
+                let per = if record == Record::All {
+                    (steps + 1) * 12
+                } else {
+                    12
+                };
+                let alone: Vec<Vec<f64>> = (0..batch)
+                    .map(|b| fast.rollout(&q0[b], &held.get(b), steps).unwrap())
+                    .collect();
+                let alone_cost: Vec<f64> = (0..batch)
+                    .map(|b| {
+                        let one =
+                            HeldBatch::new(&data[b * steps * 4..(b + 1) * steps * 4], 1, steps, 4)
+                                .unwrap();
+                        fast.rollout_batch_cost(&q0[b..b + 1], &one, steps, &cost, Some(1), None)
+                            .unwrap()
+                            .0[0]
+                    })
+                    .collect();
+                for threads in [1, 2] {
+                    let what = format!("{model} {record:?} {k:?} {threads} threads");
+                    let (q, o) = fast
+                        .rollout_batch(&q0, &held, steps, Some(threads))
+                        .unwrap();
+                    assert!(o.iter().all(|o| o.is_ok()), "{what}");
+                    for b in 0..batch {
+                        assert!(
+                            q[b * per..(b + 1) * per] == alone[b][..],
+                            "{what}: trajectory {b}"
+                        );
+                    }
+                    let (c, _, _) = fast
+                        .rollout_batch_cost(&q0, &held, steps, &cost, Some(threads), None)
+                        .unwrap();
+                    for b in 0..batch {
+                        assert_eq!(c[b].to_bits(), alone_cost[b].to_bits(), "{what}: cost {b}");
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Per-trajectory vehicles equal separate shared-vehicle rollouts, bit for bit, on every kernel.
 #[test]
 fn per_trajectory_vehicles_equal_separate_runs() {

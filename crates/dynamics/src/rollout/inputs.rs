@@ -223,8 +223,23 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             // Held rows (a single node, zero rates): lane l's row `step` is `n` doubles in
             // place; the rows `PREFETCH_STEPS` ahead are asked for now (each lane is a stream
             // of its own, more than the hardware prefetcher follows).
-            let asked = &mut self.asked_speeds;
             let at = step * n;
+            if n == 4 {
+                // Four rotors: each lane's row straight into the lanes (an in-register
+                // transpose, `Shuffle::from_rows4`), no trip through `asked_speeds`.
+                let mut four = [&[0.0; 4]; 8];
+                for l in 0..8 {
+                    let data = rows[l];
+                    if l < L::W {
+                        prefetch(data, at + PREFETCH_STEPS * n);
+                    }
+                    four[l] = data[at..at + 4].try_into().expect("4 rotors");
+                }
+                let [s0, s1, s2, s3] = L::from_rows4(four);
+                (speeds[0], speeds[1], speeds[2], speeds[3]) = (s0, s1, s2, s3);
+                return;
+            }
+            let asked = &mut self.asked_speeds;
             for l in 0..L::W {
                 let data = rows[l];
                 prefetch(data, at + PREFETCH_STEPS * n);

@@ -660,13 +660,21 @@ impl<'a> TaskOutput<'a> {
     /// Sample `slot` of the lanes `alive` (bits) of a chunk in canonical `q`, lane `l` being
     /// the task's trajectory `chunk_start + l`.
     #[inline(always)]
-    fn write_lanes<L: Lane>(
+    fn write_lanes<L: Shuffle>(
         &mut self,
         q: &LaneState<L>,
         alive: u32,
         chunk_start: usize,
         slot: usize,
     ) {
+        if alive == crate::lanes::all_lanes::<L>() {
+            // Every lane: an in-register transpose, one row of twelve per lane.
+            let mut at = [0; 8];
+            for l in 0..8 {
+                at[l] = (chunk_start + l.min(L::W - 1)) * self.per + slot * 12;
+            }
+            return L::to_rows12(q, self.samples, &at);
+        }
         let mut cols = [[0.0; 8]; 12];
         for i in 0..12 {
             q[i].store(&mut cols[i]);
