@@ -281,19 +281,23 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
         self.speeds[self.nodes.node[stage] * self.n_rotors + rotor]
     }
 
-    /// The drive of each stage through `vehicle`'s mixer, from the speeds last evaluated.
+    /// Stage `stage`'s node: its drive is `drives[node(stage)]` of [`TaskSpeeds::mix`].
+    #[inline(always)]
+    pub(super) fn node(&self, stage: usize) -> usize {
+        self.nodes.node[stage]
+    }
+
+    /// The drive at each distinct node (`drives[d]`, node `d`; stage `s` reads
+    /// `drives[node(s)]`) through `vehicle`'s mixer, from the speeds last evaluated: one mix a
+    /// node, and no copies for the stages that share one (every stage, for held inputs).
     #[inline(always)]
     pub(super) fn mix(&self, vehicle: &VehicleLanes<L>, drives: &mut [RotorDrive<L>]) {
         let n = self.n_rotors;
         let (speeds, rates) = (&self.speeds, &self.rates);
-        for i in 0..drives.len() {
-            if let Some(f) = self.nodes.repeats(i) {
-                drives[i] = drives[f];
-                continue;
-            }
-            let d = self.nodes.node[i] * n;
+        for node in 0..self.nodes.count {
+            let d = node * n;
             // Inlined: a closure left out of line would lack the kernel's target features.
-            drives[i] = RotorDrive::of(&mix(
+            drives[node] = RotorDrive::of(&mix(
                 &vehicle.rotors,
                 #[inline(always)]
                 |r| speeds[d + r],

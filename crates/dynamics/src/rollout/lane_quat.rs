@@ -320,7 +320,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                                 fx,
                                 vehicle,
                                 speeds,
-                                &drives[i],
+                                &drives[speeds.node(i)],
                                 zi,
                                 &mut zd,
                                 i,
@@ -334,7 +334,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                             vehicle,
                             &job.options,
                             zi,
-                            &drives[i].drive(),
+                            &drives[speeds.node(i)].drive(),
                             None,
                         ),
                     };

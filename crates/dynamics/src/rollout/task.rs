@@ -321,14 +321,14 @@ pub(super) fn task<
                         (i, zi),
                         &trig,
                         effect,
-                        &drives[i],
+                        &drives[speeds.node(i)],
                         #[inline(always)]
                         |fx, zd| {
                             effect_drive::<L, D>(
                                 fx,
                                 vehicle,
                                 &speeds,
-                                &drives[i],
+                                &drives[speeds.node(i)],
                                 zi,
                                 zd,
                                 i,
