@@ -223,8 +223,23 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             // Held rows (a single node, zero rates): lane l's row `step` is `n` doubles in
             // place; the rows `PREFETCH_STEPS` ahead are asked for now (each lane is a stream
             // of its own, more than the hardware prefetcher follows).
-            let asked = &mut self.asked_speeds;
             let at = step * n;
+            if n == 4 {
+                // Four rotors: each lane's row straight into the lanes (an in-register
+                // transpose, `Shuffle::from_rows4`), no trip through `asked_speeds`.
+                let mut four = [&[0.0; 4]; 8];
+                for l in 0..8 {
+                    let data = rows[l];
+                    if l < L::W {
+                        prefetch(data, at + PREFETCH_STEPS * n);
+                    }
+                    four[l] = data[at..at + 4].try_into().expect("4 rotors");
+                }
+                let [s0, s1, s2, s3] = L::from_rows4(four);
+                (speeds[0], speeds[1], speeds[2], speeds[3]) = (s0, s1, s2, s3);
+                return;
+            }
+            let asked = &mut self.asked_speeds;
             for l in 0..L::W {
                 let data = rows[l];
                 prefetch(data, at + PREFETCH_STEPS * n);
@@ -266,19 +281,23 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
         self.speeds[self.nodes.node[stage] * self.n_rotors + rotor]
     }
 
-    /// The drive of each stage through `vehicle`'s mixer, from the speeds last evaluated.
+    /// Stage `stage`'s node: its drive is `drives[node(stage)]` of [`TaskSpeeds::mix`].
+    #[inline(always)]
+    pub(super) fn node(&self, stage: usize) -> usize {
+        self.nodes.node[stage]
+    }
+
+    /// The drive at each distinct node (`drives[d]`, node `d`; stage `s` reads
+    /// `drives[node(s)]`) through `vehicle`'s mixer, from the speeds last evaluated: one mix a
+    /// node, and no copies for the stages that share one (every stage, for held inputs).
     #[inline(always)]
     pub(super) fn mix(&self, vehicle: &VehicleLanes<L>, drives: &mut [RotorDrive<L>]) {
         let n = self.n_rotors;
         let (speeds, rates) = (&self.speeds, &self.rates);
-        for i in 0..drives.len() {
-            if let Some(f) = self.nodes.repeats(i) {
-                drives[i] = drives[f];
-                continue;
-            }
-            let d = self.nodes.node[i] * n;
+        for node in 0..self.nodes.count {
+            let d = node * n;
             // Inlined: a closure left out of line would lack the kernel's target features.
-            drives[i] = RotorDrive::of(&mix(
+            drives[node] = RotorDrive::of(&mix(
                 &vehicle.rotors,
                 #[inline(always)]
                 |r| speeds[d + r],
