@@ -3,7 +3,7 @@
 //! stepper the fast-kernel rollout (AVX2 and AVX-512, where the CPU has them) for every
 //! model (`ne-quat` on its own lanes), scheme and a non-`zyx` sequence, read after each call
 //! by `read_q` or by the fused `step_into`; alone and in batches (parallel from 64
-//! on the reference path, 256 on the lanes), with a shared vehicle and with one vehicle per
+//! on the reference path, 4096 on the lanes: [`PARALLEL`]), with a shared vehicle and with one vehicle per
 //! trajectory; stopped trajectories, resets and bad input.
 
 use fastrotor_dynamics::stepper::Status;
@@ -15,7 +15,8 @@ use fastrotor_dynamics::{
 fn q0s(batch: usize) -> Vec<State> {
     (0..batch)
         .map(|b| {
-            let s = b as f64;
+            // Repeating after 300 trajectories: the roll stays within a few radians.
+            let s = (b % 300) as f64;
             State::from_column_slice(&[
                 0.1 * s,
                 -0.2,
@@ -171,6 +172,52 @@ fn lane_stepper_is_bit_identical_to_the_fast_rollout() {
             for sequence in [EulerSequence::Xyz, EulerSequence::Zxz] {
                 check_on(kernel, sequence, model, Scheme::Ode4, 11, None);
             }
+        }
+    }
+}
+
+/// A batch the lane stepper steps in parallel (`PARALLEL_BATCH` of `rollout/stepping.rs`,
+/// 4096 trajectories, and not a whole number of chunks).
+const PARALLEL: usize = 4100;
+
+#[test]
+fn lane_stepper_in_parallel_is_bit_identical_too() {
+    let vehicles: Vec<Vehicle> = (0..PARALLEL)
+        .map(|b| Vehicle {
+            mass: 1.1 + 1e-5 * b as f64,
+            ..Vehicle::paper()
+        })
+        .collect();
+    for kernel in fast_kernels() {
+        for model in [ModelKind::NewtonEuler, ModelKind::NewtonEulerQuat] {
+            check_on(
+                kernel,
+                EulerSequence::Zyx,
+                model,
+                Scheme::Ode3,
+                PARALLEL,
+                None,
+            );
+            let fleet = Some(&vehicles[..]);
+            check_on(
+                kernel,
+                EulerSequence::Zyx,
+                model,
+                Scheme::Ode3,
+                PARALLEL,
+                fleet,
+            );
+            check_effects(
+                kernel,
+                model,
+                Scheme::Ode4,
+                PARALLEL,
+                true,
+                true,
+                true,
+                false,
+                true,
+            );
         }
     }
 }

@@ -57,8 +57,12 @@ use nalgebra::Vector3;
 
 /// Chunks per parallel work item (a call of steps is short: fewer, larger items).
 const CHUNKS_PER_ITEM: usize = 16;
-/// Batches at least this large step in parallel on rayon's pool.
-const PARALLEL_BATCH: usize = 256;
+/// Batches at least this large step in parallel on rayon's pool. A caller steps with work of
+/// its own between calls (a policy, an env's bookkeeping), and by then the pool's threads are
+/// asleep: waking them cost 40-90 us a call on this project's 2-core VM (B = 1024 ne-quat
+/// `ode3`: 20 us a step back to back on both cores, 90-110 us after 200 us of caller work;
+/// README, "Step by step"), more than splitting a step below a few thousand rows saves.
+const PARALLEL_BATCH: usize = 4096;
 
 /// The settings every call uses.
 #[derive(Clone, Copy, Debug)]
