@@ -1,6 +1,6 @@
 """Environment steps per second with random actions (issue 12's RL benchmark; not a test).
 
-    python benches/rl.py [--quick] [--parts] [--json benches/rl.json]
+    python benches/rl.py [--quick] [--parts] [--rounds K] [--json benches/rl.json]
 
 fastrotor: ``fastrotor.envs.HoverVectorEnv`` (``ne-quat``, ``ode3``, dt = 10 ms, rotor-speed
 actions) at B in {1, 64, 1024, 8192}, every vehicle in one Rust call per step; env steps/s is
@@ -15,7 +15,9 @@ table prints fastrotor's rate over each peer's at each B (issue 12's goal at B =
 10x crazyflow, 100x gym-pybullet-drones). ``--parts`` also prints where an env step's time
 goes at B = 1024 (wall time per step: the stepper's Rust call, the kernel's action mapping, the
 autoreset of the ended rows, the frame readout, the kernel's observation, reward and flags, the
-rest of ``step``).
+rest of ``step``). ``--rounds K`` then alternates fastrotor and crazyflow at B = 1024 K times
+(each the best of a few repeats) and prints the median ratio with its range: this VM's speed
+swings within seconds, and one pair of runs can land on either side of a 10x goal.
 """
 
 from __future__ import annotations
@@ -163,6 +165,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", action="store_true", help="where an env step's time goes at B = 1024")
+    ap.add_argument("--rounds", type=int, default=0, help="alternating fastrotor / crazyflow rounds at B = 1024")
     ap.add_argument("--json")
     args = ap.parse_args()
     repeats = 2 if args.quick else 5
@@ -204,6 +207,21 @@ def main() -> None:
             ratio = report["fastrotor"][batch] / rate
             print(f"  {name}, B = {batch:5d}: {rate:12.4g} env steps/s  [fastrotor {ratio:8.3g}x]")
             report["peers"][name][batch] = rate
+    if args.rounds:
+        ratios = []
+        for _ in range(args.rounds):
+            ours = fastrotor_rate(1024, 200, repeats)
+            theirs = crazyflow_rate(1024, 20, repeats)
+            ratios.append(ours / theirs)
+            print(
+                f"  B = 1024 round: fastrotor {ours:.4g}, crazyflow {theirs:.4g} -> {ours / theirs:.2f}x"
+                f" (load {os.getloadavg()[0]:.1f})"
+            )
+        report["rounds_1024"] = ratios
+        print(
+            f"  B = 1024 over {args.rounds} alternating rounds: median {np.median(ratios):.2f}x"
+            f" (min {min(ratios):.2f}x, max {max(ratios):.2f}x)"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=1)
