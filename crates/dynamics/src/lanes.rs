@@ -209,6 +209,15 @@ mod x86 {
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
+    /// `to_rows12`'s bounds, checked before its unaligned stores: each lane's row of 12 starting
+    /// at `at[l]` lies inside `out`.
+    #[inline(always)]
+    fn check_rows12(out: &[f64], at: &[usize]) {
+        for (l, &a) in at.iter().enumerate() {
+            assert!(a + 12 <= out.len(), "row {l} past the end of the output");
+        }
+    }
+
     /// 8 doubles in one AVX-512 register.
     #[derive(Clone, Copy, Debug)]
     #[repr(transparent)]
@@ -382,12 +391,7 @@ mod x86 {
         }
         #[inline(always)]
         fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
-            for l in 0..8 {
-                assert!(
-                    at[l] + 12 <= out.len(),
-                    "row {l} past the end of the output"
-                );
-            }
+            check_rows12(out, &at[..8]);
             unsafe {
                 let (lo, hi) = (pairs_lo(), pairs_hi());
                 let unpack = |a: usize, b: usize| {
@@ -536,12 +540,7 @@ mod x86 {
         }
         #[inline(always)]
         fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
-            for l in 0..4 {
-                assert!(
-                    at[l] + 12 <= out.len(),
-                    "row {l} past the end of the output"
-                );
-            }
+            check_rows12(out, &at[..4]);
             unsafe {
                 let ptr = out.as_mut_ptr();
                 for c in [0, 4, 8] {

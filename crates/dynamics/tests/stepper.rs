@@ -190,23 +190,16 @@ fn lane_stepper_in_parallel_is_bit_identical_too() {
         .collect();
     for kernel in fast_kernels() {
         for model in [ModelKind::NewtonEuler, ModelKind::NewtonEulerQuat] {
-            check_on(
-                kernel,
-                EulerSequence::Zyx,
-                model,
-                Scheme::Ode3,
-                PARALLEL,
-                None,
-            );
-            let fleet = Some(&vehicles[..]);
-            check_on(
-                kernel,
-                EulerSequence::Zyx,
-                model,
-                Scheme::Ode3,
-                PARALLEL,
-                fleet,
-            );
+            for fleet in [None, Some(&vehicles[..])] {
+                check_on(
+                    kernel,
+                    EulerSequence::Zyx,
+                    model,
+                    Scheme::Ode3,
+                    PARALLEL,
+                    fleet,
+                );
+            }
             check_effects(
                 kernel,
                 model,
