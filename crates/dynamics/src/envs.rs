@@ -637,6 +637,16 @@ mod tests {
         )
     }
 
+    /// The [`EnvVehicles`] of [`fleet`]'s arrays.
+    fn vehicles<'a>(h: &'a [f64], w: &'a [f64], j: &'a [f64], pinv: &'a [f64]) -> EnvVehicles<'a> {
+        EnvVehicles {
+            hover: h,
+            weight: w,
+            inertia: j,
+            alloc_pinv: pinv,
+        }
+    }
+
     fn level(p: [f64; 3]) -> Vec<f64> {
         let mut f = REST.to_vec();
         f[..3].copy_from_slice(&p);
@@ -646,12 +656,7 @@ mod tests {
     #[test]
     fn rotor_speed_actions_scale_hover_and_are_clipped() {
         let (h, w, j, pinv) = fleet(2);
-        let veh = EnvVehicles {
-            hover: &h,
-            weight: &w,
-            inertia: &j,
-            alloc_pinv: &pinv,
-        };
+        let veh = vehicles(&h, &w, &j, &pinv);
         let s = spec(ActionMode::RotorSpeeds, false, HOVER);
         let a = [0.0_f32, 1.0, -1.0, 3.0, 0.5, -0.5, -7.0, 0.25];
         let (mut applied, mut u) = (vec![0.0; 8], vec![0.0; 8]);
@@ -665,12 +670,7 @@ mod tests {
     #[test]
     fn the_rate_controller_hovers_at_rest_and_turns_towards_its_command() {
         let (h, w, j, pinv) = fleet(2);
-        let veh = EnvVehicles {
-            hover: &h,
-            weight: &w,
-            inertia: &j,
-            alloc_pinv: &pinv,
-        };
+        let veh = vehicles(&h, &w, &j, &pinv);
         let s = spec(ActionMode::Ctbr, false, HOVER);
         let frame = [level([0.0, 0.0, 2.0]), level([0.0, 0.0, 2.0])].concat();
         let a = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02];
@@ -866,12 +866,7 @@ mod tests {
             let steps: Vec<i64> = (0..b).map(|_| rng.random_range(0..8)).collect();
             let phase: Vec<f64> = (0..b).map(|_| rng.random_range(-3.0..3.0)).collect();
             let resetting: Vec<bool> = (0..b).map(|_| rng.random_range(0.0..1.0) < 0.1).collect();
-            let veh = EnvVehicles {
-                hover: &h,
-                weight: &w,
-                inertia: &j,
-                alloc_pinv: &pinv,
-            };
+            let veh = vehicles(&h, &w, &j, &pinv);
             let (mut applied, mut u) = (vec![0.0; b * 4], vec![0.0; b * 4]);
             map_actions(&s, &veh, &actions, &frame, &mut applied, &mut u).unwrap();
             let input = |r: std::ops::Range<usize>| StepInputs {
@@ -920,12 +915,7 @@ mod tests {
     #[test]
     fn bad_input_is_refused_naming_it() {
         let (h, w, j, pinv) = fleet(2);
-        let veh = EnvVehicles {
-            hover: &h,
-            weight: &w,
-            inertia: &j,
-            alloc_pinv: &pinv,
-        };
+        let veh = vehicles(&h, &w, &j, &pinv);
         let s = spec(ActionMode::Ctbr, false, HOVER);
         let frame = [level([0.0; 3]), level([0.0; 3])].concat();
         let (mut ap, mut u) = (vec![7.0; 8], vec![7.0; 8]);

@@ -406,27 +406,21 @@ mod x86 {
                 let (u2, u3) = unpack(2, 3);
                 let (u4, u5) = unpack(4, 5);
                 let (u6, u7) = unpack(6, 7);
-                let v = [
-                    _mm512_permutex2var_pd(u0, lo, u2),
-                    _mm512_permutex2var_pd(u1, lo, u3),
-                    _mm512_permutex2var_pd(u0, hi, u2),
-                    _mm512_permutex2var_pd(u1, hi, u3),
-                ];
-                let w = [
-                    _mm512_permutex2var_pd(u4, lo, u6),
-                    _mm512_permutex2var_pd(u5, lo, u7),
-                    _mm512_permutex2var_pd(u4, hi, u6),
-                    _mm512_permutex2var_pd(u5, hi, u7),
-                ];
+                // The pairs (a, c) and (b, d) of unpacked components joined by their low and
+                // high 256-bit halves: lanes k | k + 4 of four components.
+                let join = |a, b, c, d| {
+                    [
+                        _mm512_permutex2var_pd(a, lo, c),
+                        _mm512_permutex2var_pd(b, lo, d),
+                        _mm512_permutex2var_pd(a, hi, c),
+                        _mm512_permutex2var_pd(b, hi, d),
+                    ]
+                };
+                let (v, w) = (join(u0, u1, u2, u3), join(u4, u5, u6, u7));
                 // Components 8..12: x_k holds lanes k | k + 4 of them.
                 let (u8, u9) = unpack(8, 9);
                 let (u10, u11) = unpack(10, 11);
-                let x = [
-                    _mm512_permutex2var_pd(u8, lo, u10),
-                    _mm512_permutex2var_pd(u9, lo, u11),
-                    _mm512_permutex2var_pd(u8, hi, u10),
-                    _mm512_permutex2var_pd(u9, hi, u11),
-                ];
+                let x = join(u8, u9, u10, u11);
                 let ptr = out.as_mut_ptr();
                 for k in 0..4 {
                     let (first, second) = (k, k + 4);

@@ -74,7 +74,7 @@ _HELIX = (1.5, 0.5, 2.0, 0.1)  # the track task's helix: radius m, rate rad/s, h
 # An episode's start: the reference plus offsets drawn uniformly within these half-widths, in q's
 # order: position (m), angles (rad), velocity (m/s), rates (rad/s).
 _START_HALF_WIDTH = np.array([0.5] * 3 + [0.3] * 3 + [0.5] * 6)
-_HOVER_POINT = np.array(_HOVER_AT)
+_HOVER_POINT, _AT_REST = np.array(_HOVER_AT), np.zeros(3)  # read-only views of these: reference()
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
@@ -201,7 +201,7 @@ class _Engine:
     def reference(self, t: np.ndarray, rows: Any = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """``p_ref`` and ``p_dot_ref`` (len(t), 3) at times ``t`` of the environments ``rows``."""
         if self.task == "hover":
-            return np.broadcast_to(_HOVER_AT, (t.size, 3)), np.broadcast_to(0.0, (t.size, 3))
+            return np.broadcast_to(_HOVER_POINT, (t.size, 3)), np.broadcast_to(_AT_REST, (t.size, 3))
         r, w, height, climb = _HELIX
         ang = w * t + self.phase[rows]
         p = np.stack([r * np.cos(ang), r * np.sin(ang), height + climb * t], axis=1)
@@ -224,12 +224,9 @@ class _Engine:
         start = rng.random((n, 12))
         start *= 2.0 * _START_HALF_WIDTH
         start -= _START_HALF_WIDTH
-        if self.task == "hover":
-            start[:, 0:3] += _HOVER_POINT
-        else:
-            p_ref, v_ref = self.reference(np.zeros(n), rows)
-            start[:, 0:3] += p_ref
-            start[:, 6:9] += v_ref
+        p_ref, v_ref = self.reference(np.zeros(n), rows)
+        start[:, 0:3] += p_ref
+        start[:, 6:9] += v_ref
         q0 = self._q0
         q0[rows] = start
         vehicles = None
