@@ -311,12 +311,15 @@ def numba_peer():
 
 
 def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: int, steps: int, threads: int,
-                              repeats: int) -> None:
+                              rounds: int) -> dict[str, list[float]]:
     """Issue 13's rows: B trajectories, ode4 N-E, one held input row per trajectory and step
     (B, N, 4), the trajectory stored into a reused buffer on both sides; the same with one
     shared (N, 4) input, with the final state only (the compute-bound rate), and with a
     diagonal quadratic cost accumulated instead of storing (fastrotor ``cost=``, numba in its
-    prange loop). Checks the two costs agree first."""
+    prange loop). Checks the two costs agree first. The rows run in turn, ``rounds`` times
+    (after one warm-up each), so that each round's ratios compare runs seconds apart on a
+    machine whose speed drifts; ``add`` gets each row's best time, the result is every round's
+    time per row."""
     rng = np.random.default_rng(2)
     q0 = q0_batch(batch)
     x0 = native_x0(q0)
@@ -335,44 +338,58 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
         b = numba_run.held_cost(x0[small], each[small, :50], 1, qd, rd, ref, uref)
         print(f"  cost agreement fastrotor vs numba (64 x 50 steps): max rel {np.abs(a / b - 1).max():.1e}")
     buf = np.ones((batch, steps + 1, 12))
-    add("fastrotor per-trajectory input, stored, out reused", "ne", batch, steps, threads,
-        best_of(lambda: sim.rollout(q0, each, threads=threads, out=buf, on_error="nan"), repeats))
-    add("fastrotor shared input, stored, out reused", "ne", batch, steps, threads,
-        best_of(lambda: sim.rollout(q0, shared, threads=threads, out=buf, on_error="nan"), repeats))
-    add("fastrotor shared input, record final", "ne", batch, steps, threads,
-        best_of(lambda: final.rollout(q0, shared, threads=threads, on_error="nan"), repeats))
-    add("fastrotor per-trajectory input, record final", "ne", batch, steps, threads,
-        best_of(lambda: final.rollout(q0, each, threads=threads, on_error="nan"), repeats))
-    add("fastrotor per-trajectory input, cost", "ne", batch, steps, threads,
-        best_of(lambda: sim.rollout(q0, each, threads=threads, cost=cost, on_error="nan"), repeats))
+    runs: dict[str, Callable[[], Any]] = {
+        "fastrotor per-trajectory input, stored, out reused":
+            lambda: sim.rollout(q0, each, threads=threads, out=buf, on_error="nan"),
+        "fastrotor shared input, stored, out reused":
+            lambda: sim.rollout(q0, shared, threads=threads, out=buf, on_error="nan"),
+        "fastrotor shared input, record final": lambda: final.rollout(q0, shared, threads=threads, on_error="nan"),
+        "fastrotor per-trajectory input, record final":
+            lambda: final.rollout(q0, each, threads=threads, on_error="nan"),
+        "fastrotor per-trajectory input, cost":
+            lambda: sim.rollout(q0, each, threads=threads, cost=cost, on_error="nan"),
+    }
     if numba_run is not None:
-        add("numba prange per-trajectory input, stored, out reused", "ne", batch, steps, threads,
-            best_of(lambda: numba_run.held(x0, each, threads, buf), repeats))
-        add("numba prange per-trajectory input, cost", "ne", batch, steps, threads,
-            best_of(lambda: numba_run.held_cost(x0, each, threads, qd, rd, ref, uref), repeats))
-    del buf
+        runs["numba prange per-trajectory input, stored, out reused"] = lambda: numba_run.held(x0, each, threads, buf)
+        runs["numba prange per-trajectory input, cost"] = (
+            lambda: numba_run.held_cost(x0, each, threads, qd, rd, ref, uref))
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for f in runs.values():
+        f()  # warm-up (JIT, page faults of the first allocation)
+    for _ in range(rounds):
+        for k, f in runs.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    for k, ts in times.items():
+        add(k, "ne", batch, steps, threads, min(ts))
+    return times
 
 
-def only_per_trajectory(numba_run: Any, batch: int, steps: int, threads: int, repeats: int) -> None:
+def only_per_trajectory(numba_run: Any, batch: int, steps: int, threads: int, rounds: int) -> None:
     """``--only-per-trajectory B``: issue 13's rows alone (a size that finishes on a loaded
-    machine), with their ratios to the compute-bound row and to numba, all from this run."""
-    rates: dict[str, float] = {}
+    machine), with their ratios to the compute-bound row and to numba: per round (the rows of a
+    round run seconds apart), their median and range over the rounds."""
 
     def add(impl: str, model: str, b: int, n: int, th: int, secs: float) -> None:
-        rates[impl] = b * n / secs
-        print(f"  {impl:<55} B={b:<5} N={n:<5} threads={th}  {b * n / secs:>14,.0f} steps/s")
+        print(f"  {impl:<55} B={b:<5} N={n:<5} threads={th}  {b * n / secs:>14,.0f} steps/s (best)")
 
-    print(f"per-trajectory inputs (issue 13), B={batch}, N={steps}, ode4 N-E, load average "
+    print(f"per-trajectory inputs (issue 13), B={batch}, N={steps}, ode4 N-E, {rounds} rounds, load average "
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}:")
-    per_trajectory_input_rows(add, numba_run, batch, steps, threads, repeats)
-    bound = rates["fastrotor shared input, record final"]
-    for impl, r in rates.items():
-        print(f"  {impl:<55} {r / bound:5.2f} of compute-bound")
+    times = per_trajectory_input_rows(add, numba_run, batch, steps, threads, rounds)
+
+    def ratios(name: str, over: str) -> str:
+        # A rate ratio is the inverse time ratio, round by round.
+        r = np.array(times[over]) / np.array(times[name])
+        return f"median {np.median(r):5.2f} (rounds {r.min():.2f}-{r.max():.2f})"
+
+    bound = "fastrotor shared input, record final"
+    for impl in times:
+        print(f"  {impl:<55} of compute-bound: {ratios(impl, bound)}")
     for ours, theirs in (("stored, out reused", "stored, out reused"), ("cost", "cost")):
-        a = rates.get(f"fastrotor per-trajectory input, {ours}")
-        b = rates.get(f"numba prange per-trajectory input, {theirs}")
-        if a and b:
-            print(f"  per-trajectory input, {ours}: {a / b:.1f}x numba")
+        a, b = f"fastrotor per-trajectory input, {ours}", f"numba prange per-trajectory input, {theirs}"
+        if a in times and b in times:
+            print(f"  per-trajectory input, {ours} / numba: {ratios(a, b)}")
     print(f"  load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
@@ -653,7 +670,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="runs per row, the best kept (issue 13's rows: rounds, the rows in turn)")
     ap.add_argument("--quick", action="store_true", help="smaller sizes, no peak-RSS run")
     ap.add_argument("--ghz", type=float, default=None,
                     help="core clock under load for the peak estimate (default: nominal MHz of /proc/cpuinfo)")

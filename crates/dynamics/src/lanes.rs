@@ -122,6 +122,18 @@ pub(crate) trait Shuffle: Lane {
         ]
     }
 
+    /// `*dst = *src`, one cache line, by a streaming (non-temporal) store where the CPU has one
+    /// (`rollout/stream.rs`): it writes the line without reading it first, and `dst` must
+    /// start a 64-byte line (checked).
+    #[inline(always)]
+    fn stream_line(src: &[f64; 8], dst: &mut [f64; 8]) {
+        *dst = *src;
+    }
+
+    /// Orders every streaming store before the stores that follow it (a store fence).
+    #[inline(always)]
+    fn fence() {}
+
     /// The inverse for twelve: `out[at[l] + i] = q[i]`'s lane `l`, for each lane `l < W` and
     /// `i < 12` (each lane's twelve values one row; an in-register 8 x 12 transpose and two
     /// stores a row on [`F64x8`]). Panics if a row does not fit in `out`.
@@ -216,6 +228,15 @@ mod x86 {
         for (l, &a) in at.iter().enumerate() {
             assert!(a + 12 <= out.len(), "row {l} past the end of the output");
         }
+    }
+
+    /// `stream_line`'s alignment, checked before its aligned streaming stores.
+    #[inline(always)]
+    fn check_line(dst: &[f64; 8]) {
+        assert!(
+            (dst.as_ptr() as usize).is_multiple_of(64),
+            "a streamed line must start a 64-byte line"
+        );
     }
 
     /// 8 doubles in one AVX-512 register.
@@ -390,6 +411,17 @@ mod x86 {
             }
         }
         #[inline(always)]
+        fn stream_line(src: &[f64; 8], dst: &mut [f64; 8]) {
+            check_line(dst);
+            // SAFETY: `dst` is a 64-byte line (checked), `src` eight doubles.
+            unsafe { _mm512_stream_pd(dst.as_mut_ptr(), _mm512_loadu_pd(src.as_ptr())) }
+        }
+        #[inline(always)]
+        fn fence() {
+            // SAFETY: a fence has no operands.
+            unsafe { _mm_sfence() }
+        }
+        #[inline(always)]
         fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
             check_rows12(out, &at[..8]);
             unsafe {
@@ -531,6 +563,21 @@ mod x86 {
                 let [a, b, c, d] = transpose4([row(0), row(1), row(2), row(3)]);
                 [Self(a), Self(b), Self(c), Self(d)]
             }
+        }
+        #[inline(always)]
+        fn stream_line(src: &[f64; 8], dst: &mut [f64; 8]) {
+            check_line(dst);
+            // SAFETY: `dst` is a 64-byte line (checked), so both halves are 32-byte aligned.
+            unsafe {
+                let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+                _mm256_stream_pd(d, _mm256_loadu_pd(s));
+                _mm256_stream_pd(d.add(4), _mm256_loadu_pd(s.add(4)));
+            }
+        }
+        #[inline(always)]
+        fn fence() {
+            // SAFETY: a fence has no operands.
+            unsafe { _mm_sfence() }
         }
         #[inline(always)]
         fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {

@@ -65,6 +65,7 @@ mod schedule;
 mod sine_lanes;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod stepping;
+mod stream;
 mod task;
 
 pub use cost::{QuadraticCost, Weights};

@@ -238,6 +238,78 @@ fn per_trajectory_held_rows_equal_each_trajectory_alone() {
     }
 }
 
+/// A stored output of 16 MiB or more is written by streaming stores through per-lane stages
+/// (`rollout/stream.rs`): the same bits as the same trajectories in batches small enough for
+/// ordinary stores, for every model (N-E on quaternions too), fast kernel and 1 and 2 threads,
+/// with the output starting at different doubles of a cache line, and with trajectories that
+/// stop part way (NaN from there on; not on quaternions).
+#[test]
+fn streamed_samples_equal_ordinary_ones() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    // 523 * 351 samples of 12 doubles: 17.6 MB, streamed; parts of 64: 2.2 MB, not.
+    let (batch, steps, part) = (523, 350, 64);
+    let veh = Vehicle::paper();
+    let mut q0: Vec<State> = (0..batch)
+        .map(|_| near_centre_state(&mut rng, EulerSequence::Zyx) * 0.3)
+        .collect();
+    for b in (5..batch).step_by(97) {
+        // Pitching up fast: theta reaches pi/2 part way.
+        q0[b][4] = 1.2;
+        q0[b][10] = 2.0;
+    }
+    let data: Vec<f64> = (0..batch * steps * 4)
+        .map(|_| veh.hover_speed() * rng.random_range(0.95..1.05))
+        .collect();
+    let held = HeldBatch::new(&data, batch, steps, 4).unwrap();
+    let per = (steps + 1) * 12;
+    let mut buf = vec![0.0; batch * per + 8];
+    for model in ModelKind::EVERY {
+        let sim = Simulator::new(
+            veh.clone(),
+            config(model, Scheme::Ode4, EulerSequence::Zyx, Record::All),
+        )
+        .unwrap();
+        for &k in &fast_kernels() {
+            let fast = sim.clone().with_kernel(k).unwrap();
+            let mut want = Vec::with_capacity(batch * per);
+            let mut want_ok = Vec::new();
+            for first in (0..batch).step_by(part) {
+                let end = (first + part).min(batch);
+                let rows = &data[first * steps * 4..end * steps * 4];
+                let sub = HeldBatch::new(rows, end - first, steps, 4).unwrap();
+                let (q, o) = fast
+                    .rollout_batch(&q0[first..end], &sub, steps, Some(1))
+                    .unwrap();
+                want.extend(q);
+                want_ok.extend(o.iter().map(|o| o.is_ok()));
+            }
+            let stopped = want_ok.iter().filter(|ok| !**ok).count();
+            // Quaternions have no Euler-angle singularity: nothing stops.
+            let stopping = model != ModelKind::NewtonEulerQuat;
+            assert!(
+                stopped < batch / 2 && (stopped > 0) == stopping,
+                "{model}: {stopped} stopped"
+            );
+            // (Every start within a line: `rollout::stream`'s unit test.)
+            for (lead, threads) in [(0, 2), (5, 1)] {
+                let what = format!("{model} {k:?}, output at double {lead}, {threads} threads");
+                let out = &mut buf[lead..lead + batch * per];
+                out.fill(-1.0);
+                let o = fast
+                    .rollout_batch_into(&q0, &held, steps, Some(threads), out)
+                    .unwrap();
+                let got_ok: Vec<bool> = o.iter().map(|o| o.is_ok()).collect();
+                assert_eq!(got_ok, want_ok, "{what}: outcomes");
+                for b in 0..batch {
+                    let (a, w) = (&out[b * per..(b + 1) * per], &want[b * per..(b + 1) * per]);
+                    let same = a.iter().zip(w).all(|(x, y)| x.to_bits() == y.to_bits());
+                    assert!(same, "{what}: trajectory {b}");
+                }
+            }
+        }
+    }
+}
+
 /// Per-trajectory vehicles equal separate shared-vehicle rollouts, bit for bit, on every kernel.
 #[test]
 fn per_trajectory_vehicles_equal_separate_runs() {

@@ -241,6 +241,89 @@ impl QuadraticCost {
     }
 }
 
+/// A [`QuadraticCost`] for one task of the fast kernels: with diagonal weights its diagonals,
+/// references and `u_ref` splat into lanes once (the common MPPI cost), so that each sample's
+/// terms are a subtraction, a multiplication and a fused multiply-add per component, reading
+/// lanes, instead of splatting every weight and reference value at every sample (which measured
+/// 60 instructions a trajectory step on the AVX2 kernel, a tenth of the step). The same sums in
+/// the same order as [`QuadraticCost::state`] and [`QuadraticCost::input`]: the same bits.
+#[derive(Debug)]
+pub(crate) struct LaneCost<'a, L: Lane> {
+    cost: &'a QuadraticCost,
+    /// `Some` when `Q`, `Q_N` and `R` are all diagonal.
+    splat: Option<Splat<L>>,
+}
+
+/// The splat diagonals of a cost with diagonal weights.
+#[derive(Debug)]
+struct Splat<L: Lane> {
+    q: [L; 12],
+    q_final: [L; 12],
+    /// The reference when it is one row for every sample.
+    reference: Option<[L; 12]>,
+    r: Vec<L>,
+    u_ref: Vec<L>,
+}
+
+impl<'a, L: Lane> LaneCost<'a, L> {
+    pub(crate) fn new(cost: &'a QuadraticCost) -> Self {
+        let diagonal = |w: &Weights| -> [L; 12] { std::array::from_fn(|i| L::splat(w.w[i * 13])) };
+        let splat = (cost.q.diagonal && cost.q_final.diagonal && cost.r.diagonal).then(|| {
+            let n = cost.r.n;
+            Splat {
+                q: diagonal(&cost.q),
+                q_final: diagonal(&cost.q_final),
+                reference: (cost.reference.len() == 12)
+                    .then(|| std::array::from_fn(|i| L::splat(cost.reference[i]))),
+                r: (0..n).map(|i| L::splat(cost.r.w[i * n + i])).collect(),
+                u_ref: cost.u_ref.iter().map(|&u| L::splat(u)).collect(),
+            }
+        });
+        Self { cost, splat }
+    }
+
+    /// [`QuadraticCost::state`].
+    #[inline(always)]
+    pub(crate) fn state(&self, k: usize, steps: usize, q: &[L; 12]) -> L {
+        let Some(s) = &self.splat else {
+            return self.cost.state(k, steps, q);
+        };
+        let w = if k == steps { &s.q_final } else { &s.q };
+        let mut acc = L::splat(0.0);
+        match &s.reference {
+            Some(b) => {
+                for i in 0..12 {
+                    let e = q[i] - b[i];
+                    acc = (w[i] * e).mul_add(e, acc);
+                }
+            }
+            None => {
+                // A sampled reference: its row k.
+                let b = &self.cost.reference[k * 12..k * 12 + 12];
+                for i in 0..12 {
+                    let e = q[i] - L::splat(b[i]);
+                    acc = (w[i] * e).mul_add(e, acc);
+                }
+            }
+        }
+        acc
+    }
+
+    /// [`QuadraticCost::input`].
+    #[inline(always)]
+    pub(crate) fn input(&self, u: impl Fn(usize) -> L) -> L {
+        let Some(s) = &self.splat else {
+            return self.cost.input(u);
+        };
+        let mut acc = L::splat(0.0);
+        for i in 0..s.r.len() {
+            let e = u(i) - s.u_ref[i];
+            acc = (s.r[i] * e).mul_add(e, acc);
+        }
+        acc
+    }
+}
+
 /// Where a cost rollout's tasks write: one cost per trajectory (the bits of an `f64`).
 #[derive(Debug)]
 pub(crate) struct CostSink<'a> {
@@ -310,6 +393,79 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// A task's splat form of a cost is the cost's own sums: bit for bit, with diagonal and full
+    /// weights, one reference row and a sampled reference, on doubles and (where the CPU has
+    /// them) on lanes, the last sample weighed by `Q_N`.
+    #[test]
+    fn lane_cost_is_the_cost_bit_for_bit() {
+        fn same<L: Lane>(cost: &QuadraticCost, steps: usize, q: &[L; 12], u: &[L; 4]) {
+            let lanes = LaneCost::<L>::new(cost);
+            for k in [0, 1, steps] {
+                let (a, b) = (lanes.state(k, steps, q), cost.state(k, steps, q));
+                assert_eq!(
+                    a.to_array().map(f64::to_bits),
+                    b.to_array().map(f64::to_bits),
+                    "state {k}"
+                );
+            }
+            let (a, b) = (lanes.input(|i| u[i]), cost.input(|i| u[i]));
+            assert_eq!(
+                a.to_array().map(f64::to_bits),
+                b.to_array().map(f64::to_bits),
+                "input"
+            );
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let steps = 5;
+        let mut r = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
+            (0..n).map(|_| rng.random_range(lo..hi)).collect()
+        };
+        let (d, dn, dr) = (r(0.0, 3.0, 12), r(0.0, 3.0, 12), r(0.0, 1e-2, 4));
+        let full: Vec<f64> = (0..144)
+            .map(|k| {
+                if k % 13 == 0 {
+                    2.0
+                } else {
+                    0.01 * (k % 7) as f64
+                }
+            })
+            .collect();
+        let (one, sampled, u_ref) = (
+            r(-1.0, 1.0, 12),
+            r(-1.0, 1.0, 12 * (steps + 1)),
+            r(500.0, 700.0, 4),
+        );
+        let (qs, us) = (r(-5.0, 5.0, 12 * 8), r(400.0, 800.0, 4 * 8));
+        for full_q in [false, true] {
+            for reference in [&one, &sampled] {
+                let q = if full_q {
+                    Weights::new("Q", 12, full.clone()).unwrap()
+                } else {
+                    Weights::diagonal("Q", &d).unwrap()
+                };
+                let cost = QuadraticCost::new(
+                    q,
+                    Weights::diagonal("Q_final", &dn).unwrap(),
+                    Weights::diagonal("R", &dr).unwrap(),
+                    reference.clone(),
+                    u_ref.clone(),
+                )
+                .unwrap();
+                let x: [f64; 12] = std::array::from_fn(|i| qs[i]);
+                let v: [f64; 4] = std::array::from_fn(|i| us[i]);
+                same::<f64>(&cost, steps, &x, &v);
+                #[cfg(target_arch = "x86_64")]
+                if crate::lanes::F64x4::supported() {
+                    use crate::lanes::F64x4;
+                    let x: [F64x4; 12] =
+                        std::array::from_fn(|i| F64x4::from_fn(|l| qs[l * 12 + i]));
+                    let v: [F64x4; 4] = std::array::from_fn(|i| F64x4::from_fn(|l| us[l * 4 + i]));
+                    same::<F64x4>(&cost, steps, &x, &v);
+                }
+            }
+        }
+    }
 
     /// The 12-wide form of the state cost is the general one's sums in its order: bit for
     /// bit, for full and diagonal weights, on doubles and (where the CPU has them) on lanes.

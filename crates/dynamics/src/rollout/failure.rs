@@ -196,6 +196,7 @@ impl TaskOutput<'_> {
     /// from `slot` on.
     pub(super) fn stop(&mut self, local: usize, slot: usize, error: Error) {
         self.outcomes[local] = Err(error);
+        self.staging.finish(self.samples, local);
         let per = self.per;
         self.samples[local * per + slot * 12..(local + 1) * per].fill(f64::NAN);
         let (per, n) = (self.per_speeds, self.rotors);

@@ -145,7 +145,13 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
         D >= NATIVE + motor_rows,
         "a {D}-component state holds no {motor_rows} motor speeds"
     );
-    let mut out = TaskOutput::new(samples, speeds_out, motor_rows, outcomes, job.first + first);
+    let mut out = TaskOutput::new(
+        samples,
+        speeds_out,
+        motor_rows,
+        outcomes,
+        (job.first + first, job.q0.len()),
+    );
     let trajectories: [[usize; 8]; GROUP] =
         std::array::from_fn(|c| std::array::from_fn(|l| first + (c * w + l).min(count - 1)));
     let vehicles: Vec<VehicleLanes<L>> = (0..chunks)
@@ -276,8 +282,8 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                         costs[local] += sink.cost.state(k, job.steps, &q);
                     }
                     if keep {
-                        let o = local * out.per + slot * 12;
-                        out.samples[o..o + 12].copy_from_slice(q.as_slice());
+                        let row: [f64; 12] = std::array::from_fn(|i| q[i]);
+                        out.write_row::<L>(local, slot, &row);
                     }
                 }
                 if keep {
@@ -352,6 +358,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
             break;
         }
     }
+    out.finish::<L>();
     if let Some(sink) = job.cost {
         for (local, cost) in costs.into_iter().enumerate() {
             let ok = out.outcomes[local].is_ok();

@@ -21,12 +21,14 @@
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
 
+use super::cost::LaneCost;
 use super::failure::SampleCheck;
 use super::inputs::{Nodes, RotorDrive, SpeedSource, TaskSpeeds};
 use super::kinematics::SequenceAxes;
 use super::lane_effects::{EffectLanes, WindLanes};
 use super::lane_models::{LaneModel, LaneState, VehicleLanes};
 use super::schedule::GROUP;
+use super::stream::{Staging, STREAM_BYTES};
 use super::Record;
 use crate::effects::Wind;
 use crate::error::Result;
@@ -151,7 +153,13 @@ pub(super) fn task<
         D >= 12 + motor_rows,
         "a {D}-component state holds no {motor_rows} motor speeds"
     );
-    let mut out = TaskOutput::new(samples, speeds_out, motor_rows, outcomes, job.first + first);
+    let mut out = TaskOutput::new(
+        samples,
+        speeds_out,
+        motor_rows,
+        outcomes,
+        (job.first + first, job.q0.len()),
+    );
     // Lane l of chunk c is trajectory trajectories[c][l] (index in the job), the tail
     // repeating the last one.
     let trajectories: [[usize; 8]; GROUP] =
@@ -224,7 +232,8 @@ pub(super) fn task<
     let drives = &mut drives[..tab.stages];
     let mut times = [0.0; MAX_STAGES];
     let mut slot = 0;
-    // The chunks' costs so far (with `job.cost`).
+    // The chunks' costs so far (with `job.cost`), and the cost's lanes.
+    let lane_cost = job.cost.map(|sink| LaneCost::<L>::new(sink.cost));
     let mut costs = [L::splat(0.0); GROUP];
     for k in 0..=job.steps {
         if job.cancel.polled_at(k) {
@@ -279,13 +288,13 @@ pub(super) fn task<
             if last {
                 // No step follows: the last sample converts on its own.
                 let q = M::q_from_native(&axes, &native, &trig);
-                if let Some(sink) = job.cost {
+                if let Some(cost) = &lane_cost {
                     let q = if k == 0 {
                         q0_lanes(job, &trajectories[c])
                     } else {
                         q
                     };
-                    costs[c] = costs[c] + sink.cost.state(k, job.steps, &q);
+                    costs[c] = costs[c] + cost.state(k, job.steps, &q);
                 }
                 if keep && k > 0 {
                     out.write_lanes(&q, alive[c], c * w, slot);
@@ -355,14 +364,14 @@ pub(super) fn task<
             // same bits as converting, without a second R, W^-1 and 1 / det W per sample.
             let mut q = native;
             q[6..].copy_from_slice(&rates);
-            if let Some(sink) = job.cost {
+            if let Some(cost) = &lane_cost {
                 let qk = if k == 0 {
                     q0_lanes(job, &trajectories[c])
                 } else {
                     q
                 };
-                costs[c] = costs[c] + sink.cost.state(k, job.steps, &qk);
-                costs[c] = costs[c] + sink.cost.input(|r| speeds.command(0, r));
+                costs[c] = costs[c] + cost.state(k, job.steps, &qk);
+                costs[c] = costs[c] + cost.input(|r| speeds.command(0, r));
             }
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
@@ -377,6 +386,7 @@ pub(super) fn task<
             break;
         }
     }
+    out.finish::<L>();
     if let Some(sink) = job.cost {
         for c in 0..chunks {
             let a = costs[c].to_array();
@@ -596,18 +606,25 @@ pub(super) struct TaskOutput<'a> {
     pub outcomes: &'a mut [Result<()>],
     /// The index errors report for the task's first trajectory.
     pub first_reported: usize,
+    /// The samples not yet written, when they are streamed (`stream.rs`).
+    pub(super) staging: Staging,
 }
 
 impl<'a> TaskOutput<'a> {
+    /// A task's output; `batch`: the job's trajectories (its samples are streamed when they
+    /// come to [`STREAM_BYTES`] or more).
     pub(super) fn new(
         samples: &'a mut [f64],
         speeds: &'a mut [f64],
         rotors: usize,
         outcomes: &'a mut [Result<()>],
-        first_reported: usize,
+        (first_reported, batch): (usize, usize),
     ) -> Self {
+        let per = samples.len() / outcomes.len();
+        let stream = batch * per * std::mem::size_of::<f64>() >= STREAM_BYTES;
         Self {
-            per: samples.len() / outcomes.len(),
+            staging: Staging::new(outcomes.len(), samples, stream),
+            per,
             samples,
             per_speeds: speeds.len() / outcomes.len(),
             speeds,
@@ -673,7 +690,20 @@ impl<'a> TaskOutput<'a> {
             for l in 0..8 {
                 at[l] = (chunk_start + l.min(L::W - 1)) * self.per + slot * 12;
             }
-            return L::to_rows12(q, self.samples, &at);
+            if !self.staging.on() {
+                return L::to_rows12(q, self.samples, &at);
+            }
+            if (0..L::W).all(|l| self.staging.started(chunk_start + l)) {
+                // Streamed: the rows go to the ends of their stages, whose whole lines follow.
+                for l in 0..8 {
+                    at[l] = self.staging.next(chunk_start + l.min(L::W - 1));
+                }
+                L::to_rows12(q, self.staging.buffer(), &at);
+                for l in 0..L::W {
+                    self.staging.staged::<L>(self.samples, chunk_start + l, 12);
+                }
+                return;
+            }
         }
         let mut cols = [[0.0; 8]; 12];
         for i in 0..12 {
@@ -681,13 +711,27 @@ impl<'a> TaskOutput<'a> {
         }
         for l in 0..L::W {
             if alive & (1 << l) != 0 {
-                let o = (chunk_start + l) * self.per + slot * 12;
-                let row = &mut self.samples[o..o + 12];
-                for i in 0..12 {
-                    row[i] = cols[i][l];
-                }
+                let row: [f64; 12] = std::array::from_fn(|i| cols[i][l]);
+                self.write_row::<L>(chunk_start + l, slot, &row);
             }
         }
+    }
+
+    /// Sample `slot` of the task's trajectory `local`: `row`, staged when streamed.
+    #[inline(always)]
+    pub(super) fn write_row<L: Shuffle>(&mut self, local: usize, slot: usize, row: &[f64; 12]) {
+        let o = local * self.per + slot * 12;
+        if self.staging.on() {
+            self.staging.push::<L>(self.samples, local, o, row);
+        } else {
+            self.samples[o..o + 12].copy_from_slice(row);
+        }
+    }
+
+    /// The task's trajectories' staged samples written, the streaming stores fenced: call once,
+    /// when the task ends.
+    pub(super) fn finish<L: Shuffle>(&mut self) {
+        self.staging.finish_all::<L>(self.samples);
     }
 }
 

@@ -1,0 +1,221 @@
+//! Stored samples by non-temporal (streaming) stores, for outputs far larger than the caches
+//! (issue 13: per-trajectory inputs stored at memory speed).
+//!
+//! An ordinary store to a line that is not in the cache first reads the line (read for
+//! ownership), then writes it back: twice the traffic of the data. A streaming store writes a
+//! whole 64-byte line without reading it, but only whole, aligned lines are worth streaming
+//! (a partial line costs a read as well, or worse, a partial write). A sample is 12 doubles,
+//! a line and a half, and each trajectory's samples are contiguous in `(batch, samples, 12)`,
+//! so each lane of a task *stages* its samples: the values not yet written, from a line
+//! boundary of the output on, at most the partial last line and one new row. After each row
+//! the stage's whole lines are streamed and its partial line moved to the front. The values
+//! before a trajectory's first line boundary (shared with the previous trajectory's last line)
+//! and those left at the end (or when a trajectory stops) are written by ordinary stores, so a
+//! streamed line only ever holds one trajectory's values, written by one lane of one task.
+//!
+//! Pure data movement: the output holds the same bits, streamed or not. Streaming stores are
+//! weakly ordered: a task fences them ([`Shuffle::fence`]) before it returns.
+
+use crate::lanes::Shuffle;
+
+/// Doubles in a cache line.
+pub(super) const LINE: usize = 8;
+/// A stage: a partial line (at most 7 values) and a row of 12, rounded up to whole lines.
+const STAGE: usize = 3 * LINE;
+/// Outputs of at least this many bytes are streamed; smaller ones, which the caller will find
+/// in the cache, are written by ordinary stores.
+pub(super) const STREAM_BYTES: usize = 16 << 20;
+
+/// The stages of a task's trajectories (empty when its output is not streamed).
+#[derive(Debug)]
+pub(super) struct Staging {
+    /// `STAGE` values per trajectory: its staged values from `base[b]` on.
+    buf: Vec<f64>,
+    /// Per trajectory, the output index of its stage's first value (a line boundary), or
+    /// `usize::MAX` before its first staged row.
+    base: Vec<usize>,
+    /// Per trajectory, the values staged.
+    len: Vec<usize>,
+    /// Output index `i` starts a line when `(lead + i) % LINE == 0`.
+    lead: usize,
+}
+
+impl Staging {
+    /// For the `trajectories` of a task writing `out`, streamed if `stream`.
+    pub(super) fn new(trajectories: usize, out: &[f64], stream: bool) -> Self {
+        // A slice's doubles are aligned as doubles: a line starts every LINE of them.
+        let address = out.as_ptr() as usize;
+        let n = if stream { trajectories } else { 0 };
+        Self {
+            buf: vec![0.0; n * STAGE],
+            base: vec![usize::MAX; n],
+            len: vec![0; n],
+            lead: (address / std::mem::size_of::<f64>()) % LINE,
+        }
+    }
+
+    /// Whether the output is streamed.
+    #[inline(always)]
+    pub(super) fn on(&self) -> bool {
+        !self.base.is_empty()
+    }
+
+    /// Whether trajectory `b`'s next row (at the end of its stage) can be written straight into
+    /// the stage: its first row has been staged.
+    #[inline(always)]
+    pub(super) fn started(&self, b: usize) -> bool {
+        self.base[b] != usize::MAX
+    }
+
+    /// The stages, for rows written into them in place (at [`Staging::next`]).
+    #[inline(always)]
+    pub(super) fn buffer(&mut self) -> &mut [f64] {
+        &mut self.buf
+    }
+
+    /// Where trajectory `b`'s next row goes in [`Staging::buffer`] (it must have started).
+    #[inline(always)]
+    pub(super) fn next(&self, b: usize) -> usize {
+        b * STAGE + self.len[b]
+    }
+
+    /// Trajectory `b`'s row at output index `at`, the index after its last one: its values up
+    /// to its first line boundary by ordinary stores (its first row), the rest staged; then
+    /// its whole lines streamed.
+    #[inline(always)]
+    pub(super) fn push<L: Shuffle>(
+        &mut self,
+        out: &mut [f64],
+        b: usize,
+        at: usize,
+        row: &[f64; 12],
+    ) {
+        let mut from = 0;
+        if !self.started(b) {
+            from = (LINE - (self.lead + at) % LINE) % LINE;
+            out[at..at + from].copy_from_slice(&row[..from]);
+            self.base[b] = at + from;
+        }
+        debug_assert_eq!(self.base[b] + self.len[b], at + from, "rows out of order");
+        let o = self.next(b);
+        self.buf[o..o + 12 - from].copy_from_slice(&row[from..]);
+        self.staged::<L>(out, b, 12 - from);
+    }
+
+    /// Trajectory `b` has `count` more values in its stage (written at [`Staging::next`]):
+    /// streams its whole lines and moves its partial line to the front.
+    #[inline(always)]
+    pub(super) fn staged<L: Shuffle>(&mut self, out: &mut [f64], b: usize, count: usize) {
+        let len = self.len[b] + count;
+        let full = len / LINE;
+        let (base, stage) = (self.base[b], b * STAGE);
+        for j in 0..full {
+            let src: &[f64; LINE] = self.buf[stage + j * LINE..stage + (j + 1) * LINE]
+                .try_into()
+                .expect("a line");
+            let dst: &mut [f64; LINE] = (&mut out[base + j * LINE..base + (j + 1) * LINE])
+                .try_into()
+                .expect("a line");
+            L::stream_line(src, dst);
+        }
+        if full > 0 {
+            let partial = stage + full * LINE;
+            self.buf.copy_within(partial..partial + LINE, stage);
+        }
+        self.base[b] = base + full * LINE;
+        self.len[b] = len - full * LINE;
+    }
+
+    /// Writes trajectory `b`'s staged values by ordinary stores (it has stopped, or its task
+    /// ends); later rows start a new stage.
+    pub(super) fn finish(&mut self, out: &mut [f64], b: usize) {
+        if self.on() && self.started(b) {
+            let (base, len, stage) = (self.base[b], self.len[b], b * STAGE);
+            out[base..base + len].copy_from_slice(&self.buf[stage..stage + len]);
+            self.base[b] = usize::MAX;
+            self.len[b] = 0;
+        }
+    }
+
+    /// Writes every trajectory's staged values and fences the streaming stores: the task's
+    /// output is complete and ordered before any other thread reads it.
+    pub(super) fn finish_all<L: Shuffle>(&mut self, out: &mut [f64]) {
+        if self.on() {
+            for b in 0..self.base.len() {
+                self.finish(out, b);
+            }
+            L::fence();
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::lanes::{F64x4, F64x8, Lane};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Staged rows land where ordinary stores put them, bit for bit, with the real streaming
+    /// stores: every start of the output within a cache line, trajectories of odd and even
+    /// lengths (so that their rows start at either half of a line), some stopping part way
+    /// (staged values written, then NaN as `TaskOutput::stop` does), rows pushed one at a time
+    /// and written in place into the stages.
+    fn stages_write_what_stores_write<L: Shuffle>() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for lead in 0..LINE {
+            let trajectories = 9;
+            let samples: Vec<usize> = (0..trajectories).map(|_| rng.random_range(1..40)).collect();
+            let per = 12 * samples.iter().max().unwrap();
+            let mut want = vec![0.0; lead + trajectories * per];
+            let mut got = want.clone();
+            let (want, got) = (&mut want[lead..], &mut got[lead..]);
+            let mut staging = Staging::new(trajectories, got, true);
+            assert!(staging.on());
+            for slot in 0..per / 12 {
+                for b in 0..trajectories {
+                    let o = b * per + slot * 12;
+                    let row: [f64; 12] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+                    if slot < samples[b] {
+                        want[o..o + 12].copy_from_slice(&row);
+                        if staging.started(b) && rng.random_range(0..2) == 0 {
+                            let at = staging.next(b);
+                            staging.buffer()[at..at + 12].copy_from_slice(&row);
+                            staging.staged::<L>(got, b, 12);
+                        } else {
+                            staging.push::<L>(got, b, o, &row);
+                        }
+                    } else if slot == samples[b] {
+                        staging.finish(got, b);
+                        got[o..(b + 1) * per].fill(f64::NAN);
+                        want[o..(b + 1) * per].fill(f64::NAN);
+                    }
+                }
+            }
+            staging.finish_all::<L>(got);
+            let same = want
+                .iter()
+                .zip(got.iter())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "lead {lead}: the staged output differs");
+        }
+    }
+
+    #[test]
+    fn stages_write_what_ordinary_stores_write() {
+        if F64x4::supported() {
+            stages_write_what_stores_write::<F64x4>();
+        }
+        if F64x8::supported() {
+            stages_write_what_stores_write::<F64x8>();
+        }
+    }
+
+    /// Outputs asked not to be streamed have no stages.
+    #[test]
+    fn unstreamed_outputs_have_no_stages() {
+        let out = vec![0.0; 64];
+        assert!(!Staging::new(4, &out, false).on());
+        assert!(Staging::new(4, &out, true).on());
+    }
+}
