@@ -29,13 +29,11 @@ pub(super) const STREAM_BYTES: usize = 16 << 20;
 /// The stages of a task's trajectories (empty when its output is not streamed).
 #[derive(Debug)]
 pub(super) struct Staging {
-    /// `STAGE` values per trajectory: its staged values from `base[b]` on.
-    buf: Vec<f64>,
-    /// Per trajectory, the output index of its stage's first value (a line boundary), or
-    /// `usize::MAX` before its first staged row.
-    base: Vec<usize>,
-    /// Per trajectory, the values staged.
-    len: Vec<usize>,
+    /// Per trajectory, its staged values from `at[b].0` on.
+    buf: Vec<[f64; STAGE]>,
+    /// Per trajectory, the output index of its stage's first value (a line boundary; `usize::MAX`
+    /// before its first staged row) and the number of values staged.
+    at: Vec<(usize, usize)>,
     /// Output index `i` starts a line when `(lead + i) % LINE == 0`.
     lead: usize,
 }
@@ -47,9 +45,8 @@ impl Staging {
         let address = out.as_ptr() as usize;
         let n = if stream { trajectories } else { 0 };
         Self {
-            buf: vec![0.0; n * STAGE],
-            base: vec![usize::MAX; n],
-            len: vec![0; n],
+            buf: vec![[0.0; STAGE]; n],
+            at: vec![(usize::MAX, 0); n],
             lead: (address / std::mem::size_of::<f64>()) % LINE,
         }
     }
@@ -57,26 +54,26 @@ impl Staging {
     /// Whether the output is streamed.
     #[inline(always)]
     pub(super) fn on(&self) -> bool {
-        !self.base.is_empty()
+        !self.at.is_empty()
     }
 
     /// Whether trajectory `b`'s next row (at the end of its stage) can be written straight into
     /// the stage: its first row has been staged.
     #[inline(always)]
     pub(super) fn started(&self, b: usize) -> bool {
-        self.base[b] != usize::MAX
+        self.at[b].0 != usize::MAX
     }
 
     /// The stages, for rows written into them in place (at [`Staging::next`]).
     #[inline(always)]
     pub(super) fn buffer(&mut self) -> &mut [f64] {
-        &mut self.buf
+        self.buf.as_flattened_mut()
     }
 
     /// Where trajectory `b`'s next row goes in [`Staging::buffer`] (it must have started).
     #[inline(always)]
     pub(super) fn next(&self, b: usize) -> usize {
-        b * STAGE + self.len[b]
+        b * STAGE + self.at[b].1
     }
 
     /// Trajectory `b`'s row at output index `at`, the index after its last one: its values up
@@ -94,46 +91,48 @@ impl Staging {
         if !self.started(b) {
             from = (LINE - (self.lead + at) % LINE) % LINE;
             out[at..at + from].copy_from_slice(&row[..from]);
-            self.base[b] = at + from;
+            self.at[b] = (at + from, 0);
         }
-        debug_assert_eq!(self.base[b] + self.len[b], at + from, "rows out of order");
-        let o = self.next(b);
-        self.buf[o..o + 12 - from].copy_from_slice(&row[from..]);
+        let (base, len) = self.at[b];
+        debug_assert_eq!(base + len, at + from, "rows out of order");
+        self.buf[b][len..len + 12 - from].copy_from_slice(&row[from..]);
         self.staged::<L>(out, b, 12 - from);
     }
 
     /// Trajectory `b` has `count` more values in its stage (written at [`Staging::next`]):
-    /// streams its whole lines and moves its partial line to the front.
+    /// streams its whole lines (at most two: the stage holds fewer than three) and moves its
+    /// partial line to the front.
     #[inline(always)]
     pub(super) fn staged<L: Shuffle>(&mut self, out: &mut [f64], b: usize, count: usize) {
-        let len = self.len[b] + count;
+        let (base, len) = self.at[b];
+        let len = len + count;
+        let stage = &mut self.buf[b];
         let full = len / LINE;
-        let (base, stage) = (self.base[b], b * STAGE);
-        for j in 0..full {
-            let src: &[f64; LINE] = self.buf[stage + j * LINE..stage + (j + 1) * LINE]
-                .try_into()
-                .expect("a line");
-            let dst: &mut [f64; LINE] = (&mut out[base + j * LINE..base + (j + 1) * LINE])
-                .try_into()
-                .expect("a line");
-            L::stream_line(src, dst);
-        }
         if full > 0 {
-            let partial = stage + full * LINE;
-            self.buf.copy_within(partial..partial + LINE, stage);
+            let lines = &mut out[base..base + full * LINE];
+            let (first, rest) = lines.split_at_mut(LINE);
+            let line = |i: usize| -> &[f64; LINE] {
+                stage[i * LINE..(i + 1) * LINE].try_into().expect("a line")
+            };
+            L::stream_line(line(0), first.try_into().expect("a line"));
+            let tail = if full > 1 {
+                L::stream_line(line(1), rest.try_into().expect("a line"));
+                *line(2)
+            } else {
+                *line(1)
+            };
+            stage[..LINE].copy_from_slice(&tail);
         }
-        self.base[b] = base + full * LINE;
-        self.len[b] = len - full * LINE;
+        self.at[b] = (base + full * LINE, len - full * LINE);
     }
 
     /// Writes trajectory `b`'s staged values by ordinary stores (it has stopped, or its task
     /// ends); later rows start a new stage.
     pub(super) fn finish(&mut self, out: &mut [f64], b: usize) {
         if self.on() && self.started(b) {
-            let (base, len, stage) = (self.base[b], self.len[b], b * STAGE);
-            out[base..base + len].copy_from_slice(&self.buf[stage..stage + len]);
-            self.base[b] = usize::MAX;
-            self.len[b] = 0;
+            let (base, len) = self.at[b];
+            out[base..base + len].copy_from_slice(&self.buf[b][..len]);
+            self.at[b] = (usize::MAX, 0);
         }
     }
 
@@ -141,7 +140,7 @@ impl Staging {
     /// output is complete and ordered before any other thread reads it.
     pub(super) fn finish_all<L: Shuffle>(&mut self, out: &mut [f64]) {
         if self.on() {
-            for b in 0..self.base.len() {
+            for b in 0..self.at.len() {
                 self.finish(out, b);
             }
             L::fence();
