@@ -20,8 +20,12 @@ use crate::lanes::Shuffle;
 
 /// Doubles in a cache line.
 pub(super) const LINE: usize = 8;
-/// A stage: a partial line (at most 7 values) and a row of 12, rounded up to whole lines.
-const STAGE: usize = 3 * LINE;
+/// Values a stage collects before it streams its whole lines: four rows, six lines, so that
+/// each lane writes six consecutive lines at a time.
+const FLUSH: usize = 4 * 12;
+/// A stage: up to `FLUSH - 1` values and a row of 12, and a line to spare (the partial line
+/// moved to the front is read as a whole line).
+const STAGE: usize = (FLUSH + 12).div_ceil(LINE) * LINE + LINE;
 /// Outputs of at least this many bytes are streamed; smaller ones, which the caller will find
 /// in the cache, are written by ordinary stores.
 pub(super) const STREAM_BYTES: usize = 16 << 20;
@@ -100,29 +104,27 @@ impl Staging {
     }
 
     /// Trajectory `b` has `count` more values in its stage (written at [`Staging::next`]):
-    /// streams its whole lines (at most two: the stage holds fewer than three) and moves its
-    /// partial line to the front.
+    /// from [`FLUSH`] values on, streams its whole lines and moves its partial line to the
+    /// front.
     #[inline(always)]
     pub(super) fn staged<L: Shuffle>(&mut self, out: &mut [f64], b: usize, count: usize) {
         let (base, len) = self.at[b];
         let len = len + count;
+        if len < FLUSH {
+            self.at[b].1 = len;
+            return;
+        }
         let stage = &mut self.buf[b];
         let full = len / LINE;
-        if full > 0 {
-            let lines = &mut out[base..base + full * LINE];
-            let (first, rest) = lines.split_at_mut(LINE);
-            let line = |i: usize| -> &[f64; LINE] {
-                stage[i * LINE..(i + 1) * LINE].try_into().expect("a line")
-            };
-            L::stream_line(line(0), first.try_into().expect("a line"));
-            let tail = if full > 1 {
-                L::stream_line(line(1), rest.try_into().expect("a line"));
-                *line(2)
-            } else {
-                *line(1)
-            };
-            stage[..LINE].copy_from_slice(&tail);
+        let lines = &mut out[base..base + full * LINE];
+        for (j, dst) in lines.chunks_exact_mut(LINE).enumerate() {
+            let src: &[f64; LINE] = stage[j * LINE..(j + 1) * LINE].try_into().expect("a line");
+            L::stream_line(src, dst.try_into().expect("a line"));
         }
+        let tail: [f64; LINE] = stage[full * LINE..(full + 1) * LINE]
+            .try_into()
+            .expect("a line");
+        stage[..LINE].copy_from_slice(&tail);
         self.at[b] = (base + full * LINE, len - full * LINE);
     }
 
