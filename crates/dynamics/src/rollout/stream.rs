@@ -7,8 +7,8 @@
 //! (a partial line costs a read as well, or worse, a partial write). A sample is 12 doubles,
 //! a line and a half, and each trajectory's samples are contiguous in `(batch, samples, 12)`,
 //! so each lane of a task *stages* its samples: the values not yet written, from a line
-//! boundary of the output on, at most the partial last line and one new row. After each row
-//! the stage's whole lines are streamed and its partial line moved to the front. The values
+//! boundary of the output on. Once a stage holds eight rows its whole lines are streamed, twelve
+//! consecutive lines of one trajectory, and its partial line moved to the front. The values
 //! before a trajectory's first line boundary (shared with the previous trajectory's last line)
 //! and those left at the end (or when a trajectory stops) are written by ordinary stores, so a
 //! streamed line only ever holds one trajectory's values, written by one lane of one task.
@@ -20,9 +20,11 @@ use crate::lanes::Shuffle;
 
 /// Doubles in a cache line.
 pub(super) const LINE: usize = 8;
-/// Values a stage collects before it streams its whole lines: four rows, six lines, so that
-/// each lane writes six consecutive lines at a time.
-const FLUSH: usize = 4 * 12;
+/// Values a stage collects before it streams its whole lines: eight rows, twelve lines, so that
+/// each lane writes twelve consecutive lines at a time (measured: after every row 0.62-0.65 of
+/// the compute-bound rate, per-trajectory inputs stored; after four rows 0.65-0.66; after eight
+/// 0.68, `benches/RESULTS.md`).
+const FLUSH: usize = 8 * 12;
 /// A stage: up to `FLUSH - 1` values and a row of 12, and a line to spare (the partial line
 /// moved to the front is read as a whole line).
 const STAGE: usize = (FLUSH + 12).div_ceil(LINE) * LINE + LINE;
