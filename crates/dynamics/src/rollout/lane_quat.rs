@@ -145,13 +145,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
         D >= NATIVE + motor_rows,
         "a {D}-component state holds no {motor_rows} motor speeds"
     );
-    let mut out = TaskOutput::new(
-        samples,
-        speeds_out,
-        motor_rows,
-        outcomes,
-        (job.first + first, job.q0.len()),
-    );
+    let mut out = TaskOutput::new((job, first), samples, speeds_out, motor_rows, outcomes);
     let trajectories: [[usize; 8]; GROUP] =
         std::array::from_fn(|c| std::array::from_fn(|l| first + (c * w + l).min(count - 1)));
     let vehicles: Vec<VehicleLanes<L>> = (0..chunks)

@@ -153,13 +153,7 @@ pub(super) fn task<
         D >= 12 + motor_rows,
         "a {D}-component state holds no {motor_rows} motor speeds"
     );
-    let mut out = TaskOutput::new(
-        samples,
-        speeds_out,
-        motor_rows,
-        outcomes,
-        (job.first + first, job.q0.len()),
-    );
+    let mut out = TaskOutput::new((job, first), samples, speeds_out, motor_rows, outcomes);
     // Lane l of chunk c is trajectory trajectories[c][l] (index in the job), the tail
     // repeating the last one.
     let trajectories: [[usize; 8]; GROUP] =
@@ -611,17 +605,18 @@ pub(super) struct TaskOutput<'a> {
 }
 
 impl<'a> TaskOutput<'a> {
-    /// A task's output; `batch`: the job's trajectories (its samples are streamed when they
-    /// come to [`STREAM_BYTES`] or more).
+    /// The output of `job`'s task from trajectory `first` on (its samples are streamed when
+    /// the job's come to [`STREAM_BYTES`] or more).
     pub(super) fn new(
+        (job, first): (&Job<'_>, usize),
         samples: &'a mut [f64],
         speeds: &'a mut [f64],
         rotors: usize,
         outcomes: &'a mut [Result<()>],
-        (first_reported, batch): (usize, usize),
     ) -> Self {
         let per = samples.len() / outcomes.len();
-        let stream = batch * per * std::mem::size_of::<f64>() >= STREAM_BYTES;
+        let stream = job.q0.len() * per * std::mem::size_of::<f64>() >= STREAM_BYTES;
+        let first_reported = job.first + first;
         Self {
             staging: Staging::new(outcomes.len(), samples, stream),
             per,
