@@ -130,10 +130,6 @@ pub(crate) trait Shuffle: Lane {
         *dst = *src;
     }
 
-    /// Orders every streaming store before the stores that follow it (a store fence).
-    #[inline(always)]
-    fn fence() {}
-
     /// The inverse for twelve: `out[at[l] + i] = q[i]`'s lane `l`, for each lane `l < W` and
     /// `i < 12` (each lane's twelve values one row; an in-register 8 x 12 transpose and two
     /// stores a row on [`F64x8`]). Panics if a row does not fit in `out`.
@@ -149,6 +145,17 @@ pub(crate) trait Shuffle: Lane {
                 row[i] = cols[i][l];
             }
         }
+    }
+}
+
+/// Orders every streaming store ([`Shuffle::stream_line`]) before the stores that follow it: a
+/// store fence, whatever the lane type (SSE, which it needs, is baseline on x86_64).
+#[inline]
+pub(crate) fn store_fence() {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a fence has no operands.
+    unsafe {
+        std::arch::x86_64::_mm_sfence();
     }
 }
 
@@ -417,11 +424,6 @@ mod x86 {
             unsafe { _mm512_stream_pd(dst.as_mut_ptr(), _mm512_loadu_pd(src.as_ptr())) }
         }
         #[inline(always)]
-        fn fence() {
-            // SAFETY: a fence has no operands.
-            unsafe { _mm_sfence() }
-        }
-        #[inline(always)]
         fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {
             check_rows12(out, &at[..8]);
             unsafe {
@@ -573,11 +575,6 @@ mod x86 {
                 _mm256_stream_pd(d, _mm256_loadu_pd(s));
                 _mm256_stream_pd(d.add(4), _mm256_loadu_pd(s.add(4)));
             }
-        }
-        #[inline(always)]
-        fn fence() {
-            // SAFETY: a fence has no operands.
-            unsafe { _mm_sfence() }
         }
         #[inline(always)]
         fn to_rows12(q: &[Self; 12], out: &mut [f64], at: &[usize; 8]) {

@@ -29,6 +29,19 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use crate::error::{Error, Result};
 use crate::lanes::Lane;
 
+/// `sum_i (w(i) e(i)) e(i)` for `i = 0..n` in order: every diagonal form of this module (the
+/// weights' own, [`LaneCost`]'s), written once, so the same operations in the same order give the
+/// same bits wherever it runs.
+#[inline(always)]
+fn diagonal_form<L: Lane>(n: usize, w: impl Fn(usize) -> L, e: impl Fn(usize) -> L) -> L {
+    let mut acc = L::splat(0.0);
+    for i in 0..n {
+        let e = e(i);
+        acc = (w(i) * e).mul_add(e, acc);
+    }
+    acc
+}
+
 /// A weight matrix `W` (`n x n`, row-major), applied as `e^T W e`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Weights {
@@ -77,21 +90,23 @@ impl Weights {
     #[inline(always)]
     fn quad12<L: Lane>(&self, a: &[L; 12], b: &[f64; 12]) -> L {
         let w: &[f64; 144] = self.w[..144].try_into().expect("a 12 x 12 weight");
-        let mut acc = L::splat(0.0);
         if self.diagonal {
-            for i in 0..12 {
-                let e = a[i] - L::splat(b[i]);
-                acc = (L::splat(w[i * 12 + i]) * e).mul_add(e, acc);
+            return diagonal_form(
+                12,
+                #[inline(always)]
+                |i| L::splat(w[i * 12 + i]),
+                #[inline(always)]
+                |i| a[i] - L::splat(b[i]),
+            );
+        }
+        let mut acc = L::splat(0.0);
+        let e: [L; 12] = std::array::from_fn(|i| a[i] - L::splat(b[i]));
+        for i in 0..12 {
+            let mut row = L::splat(0.0);
+            for j in 0..12 {
+                row = L::splat(w[i * 12 + j]).mul_add(e[j], row);
             }
-        } else {
-            let e: [L; 12] = std::array::from_fn(|i| a[i] - L::splat(b[i]));
-            for i in 0..12 {
-                let mut row = L::splat(0.0);
-                for j in 0..12 {
-                    row = L::splat(w[i * 12 + j]).mul_add(e[j], row);
-                }
-                acc = e[i].mul_add(row, acc);
-            }
+            acc = e[i].mul_add(row, acc);
         }
         acc
     }
@@ -100,22 +115,24 @@ impl Weights {
     #[inline(always)]
     fn quad<L: Lane>(&self, a: impl Fn(usize) -> L, b: &[f64]) -> L {
         let n = self.n;
-        let mut acc = L::splat(0.0);
         if self.diagonal {
-            for i in 0..n {
-                let e = a(i) - L::splat(b[i]);
-                acc = (L::splat(self.w[i * n + i]) * e).mul_add(e, acc);
+            return diagonal_form(
+                n,
+                #[inline(always)]
+                |i| L::splat(self.w[i * n + i]),
+                #[inline(always)]
+                |i| a(i) - L::splat(b[i]),
+            );
+        }
+        let mut acc = L::splat(0.0);
+        for i in 0..n {
+            let ei = a(i) - L::splat(b[i]);
+            let mut row = L::splat(0.0);
+            for j in 0..n {
+                let ej = a(j) - L::splat(b[j]);
+                row = L::splat(self.w[i * n + j]).mul_add(ej, row);
             }
-        } else {
-            for i in 0..n {
-                let ei = a(i) - L::splat(b[i]);
-                let mut row = L::splat(0.0);
-                for j in 0..n {
-                    let ej = a(j) - L::splat(b[j]);
-                    row = L::splat(self.w[i * n + j]).mul_add(ej, row);
-                }
-                acc = ei.mul_add(row, acc);
-            }
+            acc = ei.mul_add(row, acc);
         }
         acc
     }
@@ -289,24 +306,26 @@ impl<'a, L: Lane> LaneCost<'a, L> {
             return self.cost.state(k, steps, q);
         };
         let w = if k == steps { &s.q_final } else { &s.q };
-        let mut acc = L::splat(0.0);
         match &s.reference {
-            Some(b) => {
-                for i in 0..12 {
-                    let e = q[i] - b[i];
-                    acc = (w[i] * e).mul_add(e, acc);
-                }
-            }
+            Some(b) => diagonal_form(
+                12,
+                #[inline(always)]
+                |i| w[i],
+                #[inline(always)]
+                |i| q[i] - b[i],
+            ),
             None => {
                 // A sampled reference: its row k.
                 let b = &self.cost.reference[k * 12..k * 12 + 12];
-                for i in 0..12 {
-                    let e = q[i] - L::splat(b[i]);
-                    acc = (w[i] * e).mul_add(e, acc);
-                }
+                diagonal_form(
+                    12,
+                    #[inline(always)]
+                    |i| w[i],
+                    #[inline(always)]
+                    |i| q[i] - L::splat(b[i]),
+                )
             }
         }
-        acc
     }
 
     /// [`QuadraticCost::input`].
@@ -315,12 +334,13 @@ impl<'a, L: Lane> LaneCost<'a, L> {
         let Some(s) = &self.splat else {
             return self.cost.input(u);
         };
-        let mut acc = L::splat(0.0);
-        for i in 0..s.r.len() {
-            let e = u(i) - s.u_ref[i];
-            acc = (s.r[i] * e).mul_add(e, acc);
-        }
-        acc
+        diagonal_form(
+            s.r.len(),
+            #[inline(always)]
+            |i| s.r[i],
+            #[inline(always)]
+            |i| u(i) - s.u_ref[i],
+        )
     }
 }
 

@@ -276,8 +276,8 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                         costs[local] += sink.cost.state(k, job.steps, &q);
                     }
                     if keep {
-                        let row: [f64; 12] = std::array::from_fn(|i| q[i]);
-                        out.write_row::<L>(local, slot, &row);
+                        let row: &[f64; 12] = q.as_slice().try_into().expect("12 values");
+                        out.write_row::<L>(local, slot, row);
                     }
                 }
                 if keep {
@@ -352,7 +352,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
             break;
         }
     }
-    out.finish::<L>();
+    out.finish();
     if let Some(sink) = job.cost {
         for (local, cost) in costs.into_iter().enumerate() {
             let ok = out.outcomes[local].is_ok();

@@ -14,7 +14,8 @@
 //! streamed line only ever holds one trajectory's values, written by one lane of one task.
 //!
 //! Pure data movement: the output holds the same bits, streamed or not. Streaming stores are
-//! weakly ordered: a task fences them ([`Shuffle::fence`]) before it returns.
+//! weakly ordered: a task fences them ([`store_fence`](crate::lanes::store_fence)) before it
+//! returns.
 
 use crate::lanes::Shuffle;
 
@@ -142,12 +143,12 @@ impl Staging {
 
     /// Writes every trajectory's staged values and fences the streaming stores: the task's
     /// output is complete and ordered before any other thread reads it.
-    pub(super) fn finish_all<L: Shuffle>(&mut self, out: &mut [f64]) {
+    pub(super) fn finish_all(&mut self, out: &mut [f64]) {
         if self.on() {
             for b in 0..self.at.len() {
                 self.finish(out, b);
             }
-            L::fence();
+            crate::lanes::store_fence();
         }
     }
 }
@@ -195,7 +196,7 @@ mod tests {
                     }
                 }
             }
-            staging.finish_all::<L>(got);
+            staging.finish_all(got);
             let same = want
                 .iter()
                 .zip(got.iter())

@@ -380,7 +380,7 @@ pub(super) fn task<
             break;
         }
     }
-    out.finish::<L>();
+    out.finish();
     if let Some(sink) = job.cost {
         for c in 0..chunks {
             let a = costs[c].to_array();
@@ -682,10 +682,10 @@ impl<'a> TaskOutput<'a> {
         if alive == crate::lanes::all_lanes::<L>() {
             // Every lane: an in-register transpose, one row of twelve per lane.
             let mut at = [0; 8];
-            for l in 0..8 {
-                at[l] = (chunk_start + l.min(L::W - 1)) * self.per + slot * 12;
-            }
             if !self.staging.on() {
+                for l in 0..8 {
+                    at[l] = (chunk_start + l.min(L::W - 1)) * self.per + slot * 12;
+                }
                 return L::to_rows12(q, self.samples, &at);
             }
             if (0..L::W).all(|l| self.staging.started(chunk_start + l)) {
@@ -706,7 +706,10 @@ impl<'a> TaskOutput<'a> {
         }
         for l in 0..L::W {
             if alive & (1 << l) != 0 {
-                let row: [f64; 12] = std::array::from_fn(|i| cols[i][l]);
+                let mut row = [0.0; 12];
+                for i in 0..12 {
+                    row[i] = cols[i][l];
+                }
                 self.write_row::<L>(chunk_start + l, slot, &row);
             }
         }
@@ -725,8 +728,8 @@ impl<'a> TaskOutput<'a> {
 
     /// The task's trajectories' staged samples written, the streaming stores fenced: call once,
     /// when the task ends.
-    pub(super) fn finish<L: Shuffle>(&mut self) {
-        self.staging.finish_all::<L>(self.samples);
+    pub(super) fn finish(&mut self) {
+        self.staging.finish_all(self.samples);
     }
 }
 
