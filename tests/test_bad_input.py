@@ -289,6 +289,43 @@ def test_bad_input_leaves_no_state_behind():
     np.testing.assert_array_equal(SIM.rollout(Q0, U), before)
 
 
+KERNELS = ["reference"] + [k for k in ("avx2", "avx512") if fr.Simulator(PAPER).kernel in (k, "avx512")]
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("path", ["stored", "final", "cost", "motors"])
+@pytest.mark.parametrize(
+    ("bad", "shown"),
+    [(math.nan, "NaN"), (math.inf, "inf"), (-math.inf, "-inf"), (-1.0, "-1"), (-5e-324, "-4.94066e-324")],
+)
+def test_a_bad_speed_is_named_wherever_it_sits(kernel, path, bad, shown):
+    """Per-trajectory speeds are checked as the rollout reads them (no pass of their own): a bad
+    one raises the same error anywhere, also in a row no kernel reads because every trajectory
+    of its chunk had already failed (the first 9 here reach the singularity within a few steps,
+    ``on_error="nan"``), and the error names the first bad speed in row-major order."""
+    batch, steps = 20, 40
+    q0 = np.zeros((batch, 12))
+    q0[:9, 4], q0[:9, 10] = 1.3, 25.0
+    u = np.full((batch, steps, 4), 476.0)
+    u[3, steps - 1, 2] = bad  # in a stopped chunk: never read
+    u[15, 1, 0] = -2.0  # read
+    motor = fr.Motor(time_constant=0.03) if path == "motors" else None
+    veh = PAPER if motor is None else PAPER.replace(motor=motor)
+    sim = fr.Simulator(veh, record="final" if path == "final" else "all", kernel=kernel)
+    cost = fr.QuadraticCost(np.ones(12), np.full(4, 1e-3), np.zeros(12)) if path == "cost" else None
+    kw = {"cost": cost} if cost is not None else {}
+    with pytest.raises(ValueError, match=r"u\[3, 39, 2\]") as err:
+        sim.rollout(q0, u, on_error="nan", **kw)
+    assert str(err.value).endswith(f"got {shown}")
+    u[3, steps - 1, 2] = 476.0
+    with pytest.raises(ValueError, match=r"u\[15, 1, 0\].*-2"):
+        sim.rollout(q0, u, on_error="nan", **kw)
+    u[15, 1, 0] = 476.0
+    q = sim.rollout(q0, u, on_error="nan", **kw)
+    last = q[:, -1] if q.ndim == 3 else q  # the final samples, or the costs
+    assert np.isnan(last[:9]).all() and np.isfinite(last[9:]).all()
+
+
 def test_valid_edge_cases_are_accepted():
     """Not errors: zero steps, an empty batch, zero rotor speeds, a spin given as 1.0, a
     diagonal inertia as three numbers, scheme/model aliases and upper-case names."""

@@ -568,7 +568,11 @@ class Simulator:
         ``out``: write the samples into this float64 C-contiguous array of the result's shape
         (and return it) instead of a new one. Reusing one buffer across calls saves the
         operating system's zeroing of fresh pages, which for a large stored batch costs more
-        than the integration.
+        than the integration. A call that raises may have written into it.
+
+        Every speed in ``u`` must be finite and >= 0, else ``ValueError`` names the first bad one
+        (``u[b, step, rotor]``). A (B, N, n) ``u`` is checked as the kernels read it, not in a
+        pass of its own (docs/design.md section 6, *Inputs checked as read*).
 
         The inputs are read in place while the GIL is released: writing into ``u`` (or into a
         ``VehicleBatch``'s arrays) from another thread during a rollout changes its result.

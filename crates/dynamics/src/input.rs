@@ -335,6 +335,12 @@ pub trait InputBatch: Sync {
     fn held_rows(&self, _b: usize) -> Option<&[f64]> {
         None
     }
+    /// Checks the speeds of trajectory `b` (of every trajectory: `None`) if they are still to
+    /// be checked ([`HeldBatch::deferred`]); the error names the first bad one. `Ok` (the
+    /// default) for inputs checked when they were made.
+    fn check_deferred(&self, _b: Option<usize>) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// The same input for every trajectory of a batch.
@@ -361,11 +367,28 @@ pub struct HeldBatch<'a> {
     batch: usize,
     steps: usize,
     n_rotors: usize,
+    /// The speeds are checked by the rollout that reads them ([`HeldBatch::deferred`]).
+    deferred: bool,
 }
 
 impl<'a> HeldBatch<'a> {
     /// Wraps `data` of shape `(batch, steps, n_rotors)`, checking its length and every speed.
     pub fn new(data: &'a [f64], batch: usize, steps: usize, n_rotors: usize) -> Result<Self> {
+        let held = Self::deferred(data, batch, steps, n_rotors)?;
+        held.check_deferred(None)?;
+        Ok(Self {
+            deferred: false,
+            ..held
+        })
+    }
+
+    /// As [`HeldBatch::new`], checking the length now and the speeds only when a rollout
+    /// reads them: the fast kernels test every row as they gather it (`rollout/inputs.rs`),
+    /// every other path checks them all before it starts, and either fails with the error
+    /// `new` would have returned (the first bad speed in row-major order, named
+    /// `u[trajectory, step, rotor]`). One pass over the inputs fewer: for a large batch that
+    /// pass is a tenth of the rollout or more (docs/design.md section 6, *Inputs checked as read*).
+    pub fn deferred(data: &'a [f64], batch: usize, steps: usize, n_rotors: usize) -> Result<Self> {
         if data.len() != batch * steps * n_rotors || n_rotors == 0 {
             return Err(Error::shape(
                 "u",
@@ -373,24 +396,12 @@ impl<'a> HeldBatch<'a> {
                 format!("{} values", data.len()),
             ));
         }
-        if let Some(pos) = first_bad_speed(data) {
-            let per = steps * n_rotors;
-            return Err(Error::invalid(
-                format!(
-                    "u[{}, {}, {}]",
-                    pos / per,
-                    (pos % per) / n_rotors,
-                    pos % n_rotors
-                ),
-                "a finite rotor speed >= 0 (rad/s)",
-                data[pos],
-            ));
-        }
         Ok(Self {
             data,
             batch,
             steps,
             n_rotors,
+            deferred: true,
         })
     }
 }
@@ -413,5 +424,26 @@ impl<'a> InputBatch for HeldBatch<'a> {
     fn held_rows(&self, b: usize) -> Option<&[f64]> {
         let per = self.steps * self.n_rotors;
         Some(&self.data[b * per..(b + 1) * per])
+    }
+    fn check_deferred(&self, b: Option<usize>) -> Result<()> {
+        if !self.deferred {
+            return Ok(());
+        }
+        let per = self.steps * self.n_rotors;
+        let from = b.map_or(0, |b| b * per);
+        let to = b.map_or(self.data.len(), |b| (b + 1) * per);
+        let Some(pos) = first_bad_speed(&self.data[from..to]).map(|i| from + i) else {
+            return Ok(());
+        };
+        Err(Error::invalid(
+            format!(
+                "u[{}, {}, {}]",
+                pos / per,
+                (pos % per) / self.n_rotors,
+                pos % self.n_rotors
+            ),
+            "a finite rotor speed >= 0 (rad/s)",
+            self.data[pos],
+        ))
     }
 }

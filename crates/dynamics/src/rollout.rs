@@ -594,7 +594,7 @@ impl Simulator {
             );
             let mut outcome = [Ok(())];
             let n = self.mixer.n_rotors();
-            dispatch::rollout(
+            let bad_speed = dispatch::rollout(
                 fast,
                 self.config.model,
                 &job,
@@ -604,6 +604,8 @@ impl Simulator {
                 &mut [],
                 &mut outcome,
             );
+            // A `RotorInput` is checked when it is made; only a deferred batch is not.
+            debug_assert!(!bad_speed, "a shared input has no held rows of its own");
             let [outcome] = outcome;
             return outcome;
         }
@@ -1087,7 +1089,7 @@ impl Simulator {
             let mut job = self.job(q0, steps, fleet, first, effects.then_some(&fx));
             job.cost = cost;
             let speeds = speeds.unwrap_or_default();
-            dispatch::rollout(
+            let bad_speed = dispatch::rollout(
                 fast,
                 self.config.model,
                 &job,
@@ -1097,8 +1099,22 @@ impl Simulator {
                 speeds,
                 &mut outcomes,
             );
+            // The speeds of a deferred batch (`HeldBatch::deferred`): the kernels tested every
+            // held row they read, and did not read on past the step at which a whole chunk
+            // stopped. So a bad speed was read, or it is in a trajectory that stopped; the
+            // failed trajectories in order name the first one.
+            if bad_speed {
+                inputs.check_deferred(None)?;
+            }
+            for (b, outcome) in outcomes.iter().enumerate() {
+                if outcome.is_err() {
+                    inputs.check_deferred(Some(b))?;
+                }
+            }
             return Ok(outcomes);
         }
+        // The reference path reads the speeds one by one: a deferred batch is checked first.
+        inputs.check_deferred(None)?;
         let sims = match vehicles {
             None => Vec::new(),
             Some(v) => v

@@ -8,6 +8,7 @@
 mod common;
 
 mod control;
+mod deferred_speeds;
 mod effects;
 mod equivalence;
 mod gyroscopic_sum;

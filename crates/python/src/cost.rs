@@ -104,7 +104,7 @@ pub fn rollout_cost<'py>(
         (Some(u), None, None) => {
             let [b, steps, k] = [u.shape()[0], u.shape()[1], u.shape()[2]];
             let speeds = contiguous(&u, "u")?;
-            let inputs = HeldBatch::new(speeds, b, steps, k).map_err(CoreError)?;
+            let inputs = HeldBatch::deferred(speeds, b, steps, k).map_err(CoreError)?;
             run(steps, &|s| {
                 s.rollout_batch_cost(&x0, &inputs, steps, &cost, threads, fleet)
             })

@@ -367,7 +367,7 @@ impl PySimulator {
         // Read in place (the GIL is released while it is: the borrow keeps the array alive
         // and, through numpy's borrow flags, `out` from overlapping it).
         let speeds = contiguous(&u, "u")?;
-        let inputs = HeldBatch::new(speeds, batch, steps, n).map_err(CoreError)?;
+        let inputs = HeldBatch::deferred(speeds, batch, steps, n).map_err(CoreError)?;
         self.run(py, &x0, &inputs, steps, threads, fleet, out)
     }
 
@@ -576,7 +576,7 @@ impl PySimulator {
             (Some(u), _, _) => {
                 let rows = u.shape()[1];
                 let data = contiguous(u, "u")?;
-                let inputs = HeldBatch::new(data, batch, rows, n).map_err(CoreError)?;
+                let inputs = HeldBatch::deferred(data, batch, rows, n).map_err(CoreError)?;
                 self.run_effects(py, &inputs, &effects, out)
             }
             (None, Some(u), _) => {

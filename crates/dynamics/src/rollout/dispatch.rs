@@ -22,6 +22,7 @@ use crate::lanes::{F64x4, F64x8, Lane};
 use crate::models::ModelKind;
 use crate::sequence::EulerSequence;
 use crate::vehicle::MAX_MOTOR_ROTORS;
+use std::sync::atomic::AtomicBool;
 
 /// The fastest fast kernel this CPU runs, if any.
 pub(super) fn best() -> Option<Kernel> {
@@ -62,8 +63,12 @@ pub(super) fn width(kernel: Kernel) -> usize {
 /// Integrates the batch of `job` with the fast `kernel` (one of [`Kernel::Avx512`],
 /// [`Kernel::Avx2`], supported by this CPU), writing `samples` (`(batch, samples, 12)`), the
 /// motor speeds (`(batch, samples, n_rotors)`, or empty not to keep them) and one outcome per
-/// trajectory. Runs on the current rayon pool.
+/// trajectory. Runs on the current rayon pool. Returns whether a held speed the kernels read
+/// was not finite and `>= 0` (which only an unchecked [`HeldBatch::deferred`] batch has).
+///
+/// [`HeldBatch::deferred`]: crate::HeldBatch::deferred
 #[allow(clippy::too_many_arguments)]
+#[must_use]
 pub(super) fn rollout<B: InputBatch>(
     kernel: Kernel,
     model: ModelKind,
@@ -73,10 +78,11 @@ pub(super) fn rollout<B: InputBatch>(
     samples: &mut [f64],
     speeds: &mut [f64],
     outcomes: &mut [Result<()>],
-) {
+) -> bool {
     let source = BatchSpeeds {
         batch: inputs,
         n_rotors,
+        bad_speed: AtomicBool::new(false),
     };
     match model {
         ModelKind::NewtonEuler => {
@@ -92,6 +98,7 @@ pub(super) fn rollout<B: InputBatch>(
             by_isa_quat(kernel, job, &source, n_rotors, samples, speeds, outcomes)
         }
     }
+    source.bad_speed.into_inner()
 }
 
 /// As [`by_isa`] for `"ne-quat"` (`lane_quat.rs`): a native state of 13, with the motor speeds

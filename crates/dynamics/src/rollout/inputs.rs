@@ -15,6 +15,7 @@ use crate::input::{InputBatch, RotorInput, SineRotor};
 use crate::lanes::{Lane, Shuffle};
 use crate::scheme::MAX_STAGES;
 use crate::vehicle::{mix, Drive};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Rotor speeds for the lanes of a chunk, at every stage of one step.
 ///
@@ -46,6 +47,9 @@ pub(super) trait SpeedSource: Sync {
     /// Trajectory `b`'s own held rows in place, row-major `(steps, n_rotors)`
     /// ([`InputBatch::held_rows`]; `None` for a shared input or one that must be asked).
     fn held_rows(&self, b: usize) -> Option<&[f64]>;
+    /// A task read a held row with a speed that is not finite and `>= 0`
+    /// ([`TaskSpeeds::finish`]).
+    fn saw_bad_speed(&self);
 }
 
 /// The inputs of a batch as a [`SpeedSource`].
@@ -54,6 +58,8 @@ pub(super) struct BatchSpeeds<'a, B> {
     pub batch: &'a B,
     /// Rotors per vehicle.
     pub n_rotors: usize,
+    /// Set when a task has read a bad speed ([`SpeedSource::saw_bad_speed`]).
+    pub bad_speed: AtomicBool,
 }
 
 impl<B: InputBatch> SpeedSource for BatchSpeeds<'_, B> {
@@ -106,6 +112,10 @@ impl<B: InputBatch> SpeedSource for BatchSpeeds<'_, B> {
         self.batch.held_rows(b)
     }
 
+    fn saw_bad_speed(&self) {
+        self.bad_speed.store(true, Ordering::Relaxed);
+    }
+
     fn sinusoid(&self, b: usize) -> Option<Vec<SineRotor<f64>>> {
         let input = self.batch.get(b);
         let s = input.as_sinusoid()?;
@@ -140,6 +150,11 @@ pub(super) struct TaskSpeeds<'a, L: Shuffle> {
     /// `speeds[d * n_rotors + i]`: rotor `i` at node `d` of the current step.
     speeds: Vec<L>,
     rates: Vec<L>,
+    /// The sum of `u - |u|` over every held row gathered: zero while each speed read is finite
+    /// and `>= 0`, negative, `-inf` or NaN from the first bad one on (every term is zero,
+    /// negative, `-inf` or NaN, so the sum never returns to zero). The speeds of a
+    /// [`HeldBatch::deferred`](crate::HeldBatch::deferred) batch are checked by this alone.
+    unsound: L,
 }
 
 impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
@@ -202,6 +217,15 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             asked_rates: vec![[0.0; 8]; rate_entries],
             speeds: vec![L::splat(0.0); entries],
             rates: vec![L::splat(0.0); rate_entries],
+            unsound: L::splat(0.0),
+        }
+    }
+
+    /// Tells the source whether a bad speed was read: call once, when the task ends.
+    #[inline(always)]
+    pub(super) fn finish(&self) {
+        if self.unsound.to_array()[..L::W].iter().any(|&s| s != 0.0) {
+            self.source.saw_bad_speed();
         }
     }
 
@@ -237,6 +261,8 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
                 }
                 let [s0, s1, s2, s3] = L::from_rows4(four);
                 (speeds[0], speeds[1], speeds[2], speeds[3]) = (s0, s1, s2, s3);
+                let bad = |s: L| s - s.abs();
+                self.unsound = self.unsound + ((bad(s0) + bad(s1)) + (bad(s2) + bad(s3)));
                 return;
             }
             let asked = &mut self.asked_speeds;
@@ -250,6 +276,7 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             }
             for i in 0..n {
                 speeds[i] = L::load(&asked[i]);
+                self.unsound = self.unsound + (speeds[i] - speeds[i].abs());
             }
             return;
         }

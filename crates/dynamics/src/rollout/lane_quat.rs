@@ -353,6 +353,7 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
         }
     }
     out.finish();
+    speeds.finish();
     if let Some(sink) = job.cost {
         for (local, cost) in costs.into_iter().enumerate() {
             let ok = out.outcomes[local].is_ok();

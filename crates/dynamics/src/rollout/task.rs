@@ -381,6 +381,7 @@ pub(super) fn task<
         }
     }
     out.finish();
+    speeds.finish();
     if let Some(sink) = job.cost {
         for c in 0..chunks {
             let a = costs[c].to_array();
