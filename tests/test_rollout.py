@@ -107,6 +107,46 @@ def test_non_contiguous_and_list_inputs():
     np.testing.assert_array_equal(sim.rollout(q0[0].tolist(), u[0].tolist()), expected[0])
 
 
+@pytest.mark.parametrize("kernel", ["auto", "reference"])
+def test_time_major_inputs_are_read_in_place(kernel):
+    """``U.transpose(1, 0, 2)`` of a C-contiguous (N, B, n) ``U`` gives the same bits as the
+    C-contiguous (B, N, n) copy on every path (stored, final, cost, motors), is not copied
+    (tracemalloc sees numpy's allocations: a copy would be 2 MB), and names a bad speed by its
+    index in the (B, N, n) view."""
+    import tracemalloc
+
+    rng = np.random.default_rng(12)
+    batch, steps = 37, 1700
+    q0 = random_q0(rng, batch)
+    u = random_speeds(rng, batch, steps)
+    by_step = np.ascontiguousarray(u.transpose(1, 0, 2))
+    view = by_step.transpose(1, 0, 2)
+    assert not view.flags.c_contiguous and view.base is by_step
+    veh = tilted_vehicle()
+    cost = fr.QuadraticCost(np.ones(12), np.full(4, 1e-3), np.zeros(12))
+    motor = veh.replace(motor=fr.Motor(time_constant=0.03))
+    sims = {
+        "stored": (fr.Simulator(veh, kernel=kernel), {}),
+        "final": (fr.Simulator(veh, record="final", kernel=kernel), {}),
+        "cost": (fr.Simulator(veh, kernel=kernel), {"cost": cost}),
+        "motors": (fr.Simulator(motor, record="final", kernel=kernel), {}),
+    }
+    for name, (sim, kw) in sims.items():
+        expected = sim.rollout(q0, u, on_error="nan", **kw)
+        tracemalloc.start()
+        got = sim.rollout(q0, view, on_error="nan", **kw)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        np.testing.assert_array_equal(got, expected, err_msg=name)
+        if name != "stored":  # (the stored result itself is 7.5 MB)
+            assert peak < u.nbytes / 4, f"{name}: {peak} bytes allocated for a {u.nbytes}-byte input"
+    by_step[steps - 3, 30, 2] = -7.0
+    with pytest.raises(ValueError, match=r"u\[30, 1697, 2\].*-7"):
+        fr.Simulator(veh, kernel=kernel).rollout(q0, view)
+    with pytest.raises(ValueError, match=r"u\[30, 1697, 2\].*-7"):
+        fr.Simulator(veh, kernel=kernel).rollout(q0, view, cost=cost)
+
+
 def test_gil_is_released_during_a_rollout():
     """While a rollout runs in a worker thread, this thread keeps running Python. With the GIL
     held for the whole rollout it could not run at all. The workload grows until the rollout

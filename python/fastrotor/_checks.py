@@ -80,6 +80,21 @@ def boolean(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def held_speeds(name: str, value: Any) -> np.ndarray:
+    """:func:`floats` with ``copy=False``, except that a float64 (B, N, n) array that is the
+    ``transpose(1, 0, 2)`` of a C-contiguous (N, B, n) one (time-major: a step's rows of all
+    trajectories side by side) is returned as it is, for the core to read in place."""
+    if (
+        isinstance(value, np.ndarray)
+        and value.dtype == np.float64
+        and value.ndim == 3
+        and value.flags.aligned
+        and value.transpose(1, 0, 2).flags.c_contiguous
+    ):
+        return value
+    return floats(name, value, copy=False)
+
+
 def floats(name: str, value: Any, copy: bool = True) -> np.ndarray:
     """A float64 C-contiguous copy of an array-like of real numbers; with ``copy=False`` the
     argument itself when it already is one (for callers that only read it)."""

@@ -124,11 +124,11 @@ class QuadraticCost:
             kwargs["u_sine"] = list(u.arrays(n))
             kwargs["steps"] = _checks.integer("steps", steps, minimum=0)
         else:
-            speeds = _checks.floats("u", u, copy=False)
+            speeds = _checks.held_speeds("u", u)
             if speeds.ndim == 2 and speeds.shape[1] == n:
-                kwargs["u_shared"] = np.ascontiguousarray(speeds)
+                kwargs["u_shared"] = speeds
             elif speeds.ndim == 3 and speeds.shape[0] == batch and speeds.shape[2] == n:
-                kwargs["u_held"] = np.ascontiguousarray(speeds)
+                kwargs["u_held"] = speeds
             else:
                 raise _checks.shape_error("u", f"(N, {n}) or ({batch}, N, {n})", speeds)
             if steps is not None and _checks.integer("steps", steps, minimum=0) != speeds.shape[-2]:

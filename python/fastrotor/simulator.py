@@ -554,6 +554,10 @@ class Simulator:
         (evaluated at every stage time) with ``steps=N``. Returns float64 (N+1, 12) or
         (B, N+1, 12) of canonical q (fewer samples with ``record_every`` / ``record``). The GIL
         is released while integrating; ``threads`` sets the thread count (default: all cores).
+        A (B, N, n_rotors) ``u`` is read in place when it is C-contiguous or time-major, the
+        ``transpose(1, 0, 2)`` of a C-contiguous (N, B, n_rotors) array (any other layout is
+        copied first); time-major puts a step's rows of neighbouring trajectories side by side,
+        as the kernels read them.
 
         A trajectory that reaches a singular or non-finite state raises
         :class:`fastrotor.SingularityError` / :class:`fastrotor.IntegrationError` naming the
@@ -649,7 +653,7 @@ class Simulator:
                     "u must be an array of rotor speeds or a fastrotor.Sinusoid; "
                     f"arbitrary Python callables are not supported, got {type(u).__name__}"
                 )
-            speeds = _checks.floats("u", u, copy=False)
+            speeds = _checks.held_speeds("u", u)
             shared = speeds.ndim == 2 and speeds.shape[1] == n
             if not shared and not (speeds.ndim == 3 and speeds.shape[0] == batch and speeds.shape[2] == n):
                 expected = f"(N, {n})" + ("" if single else f" or ({batch}, N, {n})")
@@ -707,11 +711,11 @@ class Simulator:
                     "u must be an array of rotor speeds or a fastrotor.Sinusoid; "
                     f"arbitrary Python callables are not supported, got {type(u).__name__}"
                 )
-            commands = _checks.floats("u", u)
+            commands = _checks.held_speeds("u", u)
             if commands.ndim == 2 and commands.shape[1] == n:
-                kwargs["u_shared"] = np.ascontiguousarray(commands)
+                kwargs["u_shared"] = commands
             elif commands.ndim == 3 and commands.shape[0] == batch and commands.shape[2] == n:
-                kwargs["u_held"] = np.ascontiguousarray(commands)
+                kwargs["u_held"] = commands
             else:
                 expected = f"(N, {n})" + ("" if single else f" or ({batch}, N, {n})")
                 raise _checks.shape_error("u", expected, commands)

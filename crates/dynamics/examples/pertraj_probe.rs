@@ -1,7 +1,8 @@
 //! Probe of issue 13's rows without Python (for callgrind, which has no AVX-512: it runs the AVX2
 //! kernel): `cargo run --release --example pertraj_probe -- MODE B N THREADS REPS`, MODE one of
 //! `shared-final` (the compute-bound row), `shared-stored`, `pert-final`, `pert-stored`,
-//! `pert-cost` (per-trajectory held inputs `(B, N, 4)`, ode4 N-E, diagonal cost); prints the best
+//! `pert-cost` (per-trajectory held inputs `(B, N, 4)`, ode4 N-E, diagonal cost), and the `pert-` modes
+//! with `-tm` appended on the same inputs time-major (`HeldBatch::time_major`); prints the best
 //! wall rate, the best CPU-ns per trajectory step and a checksum of the output (equal bits:
 //! equal results). E.g. `valgrind --tool=callgrind target/release/examples/pertraj_probe
 //! pert-final 256 200 1 1` for instruction counts.
@@ -35,7 +36,7 @@ fn main() {
         .map(|_| hover + rnd() * 4.0 - 2.0)
         .collect();
     let shared: Vec<f64> = each[..steps * 4].to_vec();
-    let record = if mode.ends_with("stored") {
+    let record = if mode.trim_end_matches("-tm").ends_with("stored") {
         Record::All
     } else {
         Record::Final
@@ -61,7 +62,19 @@ fn main() {
         vec![hover; 4],
     )
     .unwrap();
-    let pert = HeldBatch::new(&each, batch, steps, 4).unwrap();
+    // `-tm` modes: the same speeds time-major, `(steps, batch, 4)` in memory.
+    let time_major: Vec<f64> = (0..steps * batch * 4)
+        .map(|j| {
+            let (t, b, i) = (j / (batch * 4), (j / 4) % batch, j % 4);
+            each[(b * steps + t) * 4 + i]
+        })
+        .collect();
+    let pert = if mode.ends_with("-tm") {
+        HeldBatch::time_major(&time_major, batch, steps, 4).unwrap()
+    } else {
+        HeldBatch::deferred(&each, batch, steps, 4).unwrap()
+    };
+    let mode = mode.trim_end_matches("-tm");
     let sh = Shared(HeldSpeeds::new(&shared, 4).unwrap());
     let cpu = || {
         let mut t = libc::timespec {
@@ -73,31 +86,30 @@ fn main() {
     };
     let mut best = f64::INFINITY;
     let mut best_cpu = f64::INFINITY;
-    let mut check = 0.0;
+    let mut costs = Vec::new();
     for _ in 0..reps {
         let t = Instant::now();
         let c0 = cpu();
         match mode {
             "pert-cost" => {
-                let (c, _, _) = sim
+                (costs, _, _) = sim
                     .rollout_batch_cost(&q0, &pert, steps, &cost, Some(threads), None)
                     .unwrap();
-                check = c.iter().sum::<f64>();
             }
             "shared-final" | "shared-stored" => {
                 sim.rollout_batch_into(&q0, &sh, steps, Some(threads), &mut out)
                     .unwrap();
-                check = out.iter().sum::<f64>();
             }
             _ => {
                 sim.rollout_batch_into(&q0, &pert, steps, Some(threads), &mut out)
                     .unwrap();
-                check = out.iter().sum::<f64>();
             }
         }
         best = best.min(t.elapsed().as_secs_f64());
         best_cpu = best_cpu.min(cpu() - c0);
     }
+    // (Outside the timing: summing a stored output costs a pass over it.)
+    let check: f64 = if mode == "pert-cost" { &costs } else { &out }.iter().sum();
     println!(
         "{mode} B={batch} N={steps} threads={threads}: {:.3e} steps/s, {:.1} CPU-ns/step (best of {reps}) check {check:.17e}",
         (batch * steps) as f64 / best,

@@ -48,8 +48,13 @@ pub trait RotorInput: Sync {
 /// (zero-order hold).
 #[derive(Clone, Copy, Debug)]
 pub struct HeldSpeeds<'a> {
+    /// Row `step` is `data[step * stride..][..n_rotors]`.
     data: &'a [f64],
     n_rotors: usize,
+    /// `n_rotors` for rows of their own; a time-major [`HeldBatch`]'s trajectory has the
+    /// batch's rows between its own.
+    stride: usize,
+    steps: usize,
 }
 
 impl<'a> HeldSpeeds<'a> {
@@ -64,7 +69,17 @@ impl<'a> HeldSpeeds<'a> {
             ));
         }
         check_speeds(data, n_rotors, "u")?;
-        Ok(Self { data, n_rotors })
+        Ok(Self {
+            data,
+            n_rotors,
+            stride: n_rotors,
+            steps: data.len() / n_rotors,
+        })
+    }
+
+    /// The speeds in place: row `step` is `data[step * stride..][..n_rotors]`.
+    pub(crate) fn rows(&self) -> (&'a [f64], usize) {
+        (self.data, self.stride)
     }
 }
 
@@ -102,7 +117,7 @@ impl RotorInput for HeldSpeeds<'_> {
     }
     #[inline(always)]
     fn speed(&self, i: usize, step: usize, _t: f64) -> f64 {
-        self.data[step * self.n_rotors + i]
+        self.data[step * self.stride + i]
     }
     fn held_over_step(&self) -> bool {
         true
@@ -112,7 +127,7 @@ impl RotorInput for HeldSpeeds<'_> {
         0.0
     }
     fn steps(&self) -> Option<usize> {
-        Some(self.data.len() / self.n_rotors)
+        Some(self.steps)
     }
 }
 
@@ -328,11 +343,11 @@ pub trait InputBatch: Sync {
     }
     /// The input of trajectory `b`.
     fn get(&self, b: usize) -> Self::Item<'_>;
-    /// Trajectory `b`'s speeds as held rows in place, row-major `(steps, n_rotors)`, if the
-    /// batch is an array of them ([`HeldBatch`]): the fast kernels then gather them into lanes
-    /// straight from memory (`rollout/inputs.rs`) rather than asking
-    /// [`RotorInput::speed`] rotor by rotor. `None` (the default): ask.
-    fn held_rows(&self, _b: usize) -> Option<&[f64]> {
+    /// Trajectory `b`'s speeds as held rows in place, if the batch is an array of them
+    /// ([`HeldBatch`]): the fast kernels then gather them into lanes straight from memory
+    /// (`rollout/inputs.rs`) rather than asking [`RotorInput::speed`] rotor by rotor. `None`
+    /// (the default): ask.
+    fn held_rows(&self, _b: usize) -> Option<HeldSpeeds<'_>> {
         None
     }
     /// Checks the speeds of trajectory `b` (of every trajectory: `None`) if they are still to
@@ -360,7 +375,8 @@ impl<I: RotorInput> InputBatch for Shared<I> {
     }
 }
 
-/// Held speeds for a batch, row-major `(batch, steps, n_rotors)`.
+/// Held speeds for a batch: `u[b, step, rotor]`, in memory row-major `(batch, steps,
+/// n_rotors)` or, time-major, `(steps, batch, n_rotors)` ([`HeldBatch::time_major`]).
 #[derive(Clone, Copy, Debug)]
 pub struct HeldBatch<'a> {
     data: &'a [f64],
@@ -369,6 +385,8 @@ pub struct HeldBatch<'a> {
     n_rotors: usize,
     /// The speeds are checked by the rollout that reads them ([`HeldBatch::deferred`]).
     deferred: bool,
+    /// `data` is `(steps, batch, n_rotors)`.
+    time_major: bool,
 }
 
 impl<'a> HeldBatch<'a> {
@@ -402,7 +420,55 @@ impl<'a> HeldBatch<'a> {
             steps,
             n_rotors,
             deferred: true,
+            time_major: false,
         })
+    }
+
+    /// As [`HeldBatch::deferred`], `data` time-major: row-major `(steps, batch, n_rotors)`, so
+    /// `u[b, step, rotor]` is `data[(step * batch + b) * n_rotors + rotor]` (what numpy's
+    /// `u.transpose(1, 0, 2)` of a C-contiguous `(steps, batch, n_rotors)` array views). A
+    /// step's rows of neighbouring trajectories are neighbours in memory, as a chunk of the
+    /// fast kernels reads them.
+    pub fn time_major(
+        data: &'a [f64],
+        batch: usize,
+        steps: usize,
+        n_rotors: usize,
+    ) -> Result<Self> {
+        Ok(Self {
+            time_major: true,
+            ..Self::deferred(data, batch, steps, n_rotors)?
+        })
+    }
+
+    /// The first bad speed of trajectory `b`: its step and rotor.
+    fn first_bad(&self, b: usize) -> Option<(usize, usize)> {
+        let rows = self.trajectory(b);
+        let n = self.n_rotors;
+        if rows.stride == n {
+            let pos = first_bad_speed(&rows.data[..self.steps * n])?;
+            return Some((pos / n, pos % n));
+        }
+        (0..self.steps).find_map(|t| {
+            let at = t * rows.stride;
+            first_bad_speed(&rows.data[at..at + n]).map(|i| (t, i))
+        })
+    }
+
+    /// Trajectory `b`'s speeds in place.
+    fn trajectory(&self, b: usize) -> HeldSpeeds<'a> {
+        let n = self.n_rotors;
+        let (from, stride) = if self.time_major {
+            (b * n, self.batch * n)
+        } else {
+            (b * self.steps * n, n)
+        };
+        HeldSpeeds {
+            data: &self.data[from.min(self.data.len())..],
+            n_rotors: n,
+            stride,
+            steps: self.steps,
+        }
     }
 }
 
@@ -415,35 +481,28 @@ impl<'a> InputBatch for HeldBatch<'a> {
         Some(self.batch)
     }
     fn get(&self, b: usize) -> HeldSpeeds<'_> {
-        let per = self.steps * self.n_rotors;
-        HeldSpeeds {
-            data: &self.data[b * per..(b + 1) * per],
-            n_rotors: self.n_rotors,
-        }
+        self.trajectory(b)
     }
-    fn held_rows(&self, b: usize) -> Option<&[f64]> {
-        let per = self.steps * self.n_rotors;
-        Some(&self.data[b * per..(b + 1) * per])
+    fn held_rows(&self, b: usize) -> Option<HeldSpeeds<'_>> {
+        Some(self.trajectory(b))
     }
     fn check_deferred(&self, b: Option<usize>) -> Result<()> {
         if !self.deferred {
             return Ok(());
         }
-        let per = self.steps * self.n_rotors;
-        let from = b.map_or(0, |b| b * per);
-        let to = b.map_or(self.data.len(), |b| (b + 1) * per);
-        let Some(pos) = first_bad_speed(&self.data[from..to]).map(|i| from + i) else {
+        let bad = match b {
+            Some(b) => self.first_bad(b).map(|at| (b, at)),
+            // Any bad speed at all (one pass in memory order), then the first in `u`'s order.
+            None => first_bad_speed(self.data)
+                .and_then(|_| (0..self.batch).find_map(|b| self.first_bad(b).map(|at| (b, at)))),
+        };
+        let Some((b, (step, rotor))) = bad else {
             return Ok(());
         };
         Err(Error::invalid(
-            format!(
-                "u[{}, {}, {}]",
-                pos / per,
-                (pos % per) / self.n_rotors,
-                pos % self.n_rotors
-            ),
+            format!("u[{b}, {step}, {rotor}]"),
             "a finite rotor speed >= 0 (rad/s)",
-            self.data[pos],
+            self.trajectory(b).speed(rotor, step, 0.0),
         ))
     }
 }

@@ -3,6 +3,7 @@
 //! the first bad speed, on every kernel, model, record, cost and effect, wherever the bad speed
 //! sits: in a row the kernels read, or past the step at which its whole chunk stopped (rows the
 //! kernels never read); and a batch without a bad speed gives the same bits as a checked one.
+//! The same for the speeds time-major ([`HeldBatch::time_major`]).
 
 use crate::common;
 
@@ -89,6 +90,18 @@ fn run(
     Ok((bits(&out), oks(&o)))
 }
 
+/// `data` `(batch, steps, n)` time-major: `(steps, batch, n)` in memory.
+fn time_major(data: &[f64], batch: usize, steps: usize, n: usize) -> Vec<f64> {
+    let mut out = vec![0.0; data.len()];
+    for b in 0..batch {
+        for t in 0..steps {
+            let (from, to) = ((b * steps + t) * n, (t * batch + b) * n);
+            out[to..to + n].copy_from_slice(&data[from..from + n]);
+        }
+    }
+    out
+}
+
 /// A batch of `batch` trajectories, some of whose pitch rates reach the singularity within a
 /// few steps (`stopping` of them, the first ones: with a batch of eight or more the whole first
 /// chunk stops, and its later rows are never read).
@@ -143,31 +156,36 @@ fn deferred_speeds_fail_as_checked_ones() {
                 let want = HeldBatch::new(&data, batch, steps, n)
                     .unwrap_err()
                     .to_string();
-                let inputs = HeldBatch::deferred(&data, batch, steps, n).unwrap();
+                let tm = time_major(&data, batch, steps, n);
+                let deferred = HeldBatch::deferred(&data, batch, steps, n).unwrap();
+                let by_step = HeldBatch::time_major(&tm, batch, steps, n).unwrap();
                 for kernel in kernels() {
                     for path in [Path::Stored, Path::Final, Path::Cost, Path::Motors] {
-                        let got = run(&vehicle, model, kernel, path, &q0, &inputs, steps);
-                        let got = got.map(|_| ()).unwrap_err().to_string();
-                        assert_eq!(got, want, "{model} {kernel:?} {path:?} n {n} case {case}");
-                        cases += 1;
+                        for inputs in [&deferred, &by_step] {
+                            let got = run(&vehicle, model, kernel, path, &q0, inputs, steps);
+                            let got = got.map(|_| ()).unwrap_err().to_string();
+                            assert_eq!(got, want, "{model} {kernel:?} {path:?} n {n} case {case}");
+                            cases += 1;
+                        }
                     }
                 }
                 // Made good again, the deferred batch runs as the checked one, bit for bit.
                 for &at in &places {
                     data[at] = hover;
                 }
+                let tm = time_major(&data, batch, steps, n);
                 let checked = HeldBatch::new(&data, batch, steps, n).unwrap();
                 let deferred = HeldBatch::deferred(&data, batch, steps, n).unwrap();
+                let by_step = HeldBatch::time_major(&tm, batch, steps, n).unwrap();
                 for kernel in kernels() {
-                    for path in [Path::Stored, Path::Cost] {
+                    for path in [Path::Stored, Path::Cost, Path::Motors] {
                         let a = run(&vehicle, model, kernel, path, &q0, &checked, steps);
-                        let b = run(&vehicle, model, kernel, path, &q0, &deferred, steps);
-                        match (a, b) {
-                            (Ok(a), Ok(b)) => assert!(a == b, "{model} {kernel:?} {path:?}"),
-                            (a, b) => assert_eq!(
-                                a.map(|_| ()).unwrap_err().to_string(),
-                                b.map(|_| ()).unwrap_err().to_string()
-                            ),
+                        for inputs in [&deferred, &by_step] {
+                            let b = run(&vehicle, model, kernel, path, &q0, inputs, steps);
+                            match (&a, b) {
+                                (Ok(a), Ok(b)) => assert!(*a == b, "{model} {kernel:?} {path:?}"),
+                                (a, b) => panic!("{model} {kernel:?} {path:?}: {a:?} / {b:?}"),
+                            }
                         }
                     }
                 }

@@ -1,8 +1,8 @@
 //! numpy arrays to core values: shapes checked, errors naming the argument.
 
 use fastrotor_dynamics::nalgebra::Vector3;
-use fastrotor_dynamics::{Error, State};
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use fastrotor_dynamics::{Error, HeldBatch, State};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 
 use crate::errors::CoreResult;
 
@@ -17,6 +17,26 @@ where
 {
     Ok(a.as_slice()
         .map_err(|_| Error::shape(name, "a C-contiguous array", "a non-contiguous array"))?)
+}
+
+/// Per-trajectory held speeds `u` `(B, N, n)` in place, their check deferred to the rollout
+/// ([`HeldBatch::deferred`]): C-contiguous, or time-major, the `transpose(1, 0, 2)` of a
+/// C-contiguous `(N, B, n)` array ([`HeldBatch::time_major`]); any other layout is a shape
+/// error (Python copies those into C order first).
+pub fn held_batch<'a>(u: &'a PyReadonlyArray3<'_, f64>, name: &str) -> CoreResult<HeldBatch<'a>> {
+    let [batch, steps, n] = [u.shape()[0], u.shape()[1], u.shape()[2]];
+    if let Ok(data) = u.as_slice() {
+        return Ok(HeldBatch::deferred(data, batch, steps, n)?);
+    }
+    match u.as_array().permuted_axes([1, 0, 2]).to_slice() {
+        Some(data) => Ok(HeldBatch::time_major(data, batch, steps, n)?),
+        None => Err(Error::shape(
+            name,
+            "a C-contiguous (B, N, n) array, or the transpose(1, 0, 2) of a C-contiguous (N, B, n) one",
+            "another layout",
+        )
+        .into()),
+    }
 }
 
 /// The rows of a C-contiguous `(M, cols)` array, flat.

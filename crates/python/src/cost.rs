@@ -3,14 +3,14 @@
 //! `fastrotor.QuadraticCost` and `Simulator.rollout(..., cost=)` for the public API.
 
 use fastrotor_dynamics::rollout::{QuadraticCost, Weights};
-use fastrotor_dynamics::{Error, HeldBatch, HeldSpeeds, Shared, Sinusoid};
+use fastrotor_dynamics::{Error, HeldSpeeds, Shared, Sinusoid};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
     PyReadonlyArray3, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 
-use crate::convert::{contiguous, states};
+use crate::convert::{contiguous, held_batch, states};
 use crate::errors::CoreError;
 use crate::interrupt::interruptible;
 use crate::simulator::{failures, Failures, PySimulator};
@@ -102,9 +102,8 @@ pub fn rollout_cost<'py>(
     let fleet = fleet.as_deref();
     match (u_held, u_shared, u_sine) {
         (Some(u), None, None) => {
-            let [b, steps, k] = [u.shape()[0], u.shape()[1], u.shape()[2]];
-            let speeds = contiguous(&u, "u")?;
-            let inputs = HeldBatch::deferred(speeds, b, steps, k).map_err(CoreError)?;
+            let steps = u.shape()[1];
+            let inputs = held_batch(&u, "u")?;
             run(steps, &|s| {
                 s.rollout_batch_cost(&x0, &inputs, steps, &cost, threads, fleet)
             })

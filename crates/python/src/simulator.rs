@@ -8,8 +8,8 @@
 
 use fastrotor_dynamics::rollout::Kernel;
 use fastrotor_dynamics::{
-    BatchExtras, Error, HeldBatch, HeldSpeeds, InputBatch, ModelOptions, Record, Shared, SimConfig,
-    Simulator, Sinusoid, State, Vehicle, Wind,
+    BatchExtras, Error, HeldSpeeds, InputBatch, ModelOptions, Record, Shared, SimConfig, Simulator,
+    Sinusoid, State, Vehicle, Wind,
 };
 use numpy::{
     IntoPyArray, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
@@ -17,7 +17,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-use crate::convert::{contiguous, states};
+use crate::convert::{contiguous, held_batch, states};
 use crate::errors::{CoreError, CoreResult};
 use crate::interrupt::interruptible;
 use crate::vehicle::{FleetArgs, VehicleArgs};
@@ -363,11 +363,10 @@ impl PySimulator {
     ) -> PyResult<(Bound<'py, PyArray3<f64>>, Failures)> {
         let x0 = states(&q0, "q0")?;
         let fleet = vehicles.map(|v| v.build()).transpose()?;
-        let [batch, steps, n] = [u.shape()[0], u.shape()[1], u.shape()[2]];
+        let steps = u.shape()[1];
         // Read in place (the GIL is released while it is: the borrow keeps the array alive
         // and, through numpy's borrow flags, `out` from overlapping it).
-        let speeds = contiguous(&u, "u")?;
-        let inputs = HeldBatch::deferred(speeds, batch, steps, n).map_err(CoreError)?;
+        let inputs = held_batch(&u, "u")?;
         self.run(py, &x0, &inputs, steps, threads, fleet, out)
     }
 
@@ -574,9 +573,7 @@ impl PySimulator {
         };
         match (&u_held, &u_shared, u_sine) {
             (Some(u), _, _) => {
-                let rows = u.shape()[1];
-                let data = contiguous(u, "u")?;
-                let inputs = HeldBatch::deferred(data, batch, rows, n).map_err(CoreError)?;
+                let inputs = held_batch(u, "u")?;
                 self.run_effects(py, &inputs, &effects, out)
             }
             (None, Some(u), _) => {

@@ -44,9 +44,9 @@ pub(super) trait SpeedSource: Sync {
     /// Whether trajectory `b`'s input is held over each step
     /// ([`RotorInput::held_over_step`]).
     fn held(&self, b: usize) -> bool;
-    /// Trajectory `b`'s own held rows in place, row-major `(steps, n_rotors)`
+    /// Trajectory `b`'s own held rows in place, row `step` at `rows[step * stride..]`
     /// ([`InputBatch::held_rows`]; `None` for a shared input or one that must be asked).
-    fn held_rows(&self, b: usize) -> Option<&[f64]>;
+    fn held_rows(&self, b: usize) -> Option<(&[f64], usize)>;
     /// A task read a held row with a speed that is not finite and `>= 0`
     /// ([`TaskSpeeds::finish`]).
     fn saw_bad_speed(&self);
@@ -107,9 +107,9 @@ impl<B: InputBatch> SpeedSource for BatchSpeeds<'_, B> {
         self.batch.get(b).held_over_step()
     }
 
-    fn held_rows(&self, b: usize) -> Option<&[f64]> {
+    fn held_rows(&self, b: usize) -> Option<(&[f64], usize)> {
         self.batch.len()?;
-        self.batch.held_rows(b)
+        self.batch.held_rows(b).map(|rows| rows.rows())
     }
 
     fn saw_bad_speed(&self) {
@@ -122,6 +122,13 @@ impl<B: InputBatch> SpeedSource for BatchSpeeds<'_, B> {
         let n = self.n_rotors.min(s.offset.len());
         Some((0..n).map(|i| s.rotor(i)).collect())
     }
+}
+
+/// A chunk's held rows in place ([`SpeedSource::held_rows`]): lane `l`'s row `step` is
+/// `lanes[l][step * stride..]`, the stride the same for every trajectory of a batch.
+struct ChunkRows<'a> {
+    lanes: [&'a [f64]; 8],
+    stride: usize,
 }
 
 /// The rotor speeds of a task's chunks, step by step.
@@ -141,9 +148,9 @@ pub(super) struct TaskSpeeds<'a, L: Shuffle> {
     /// A sinusoid input, in lanes (one for a shared input, else one per chunk); any other
     /// input is asked rotor by rotor.
     sines: Vec<Option<SineLanes<L>>>,
-    /// Per chunk (per-trajectory inputs only), lane `l`'s held rows in place
-    /// ([`SpeedSource::held_rows`]), gathered into lanes straight from memory.
-    rows: Vec<Option<[&'a [f64]; 8]>>,
+    /// Per chunk (per-trajectory inputs only), its lanes' held rows in place, gathered into
+    /// lanes straight from memory.
+    rows: Vec<Option<ChunkRows<'a>>>,
     /// What the source writes (plain doubles, lane `l` of entry `j` in `asked_speeds[j][l]`).
     asked_speeds: Vec<[f64; 8]>,
     asked_rates: Vec<[f64; 8]>,
@@ -194,10 +201,15 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             trajectories
                 .iter()
                 .map(|chunk| {
-                    let each: Option<Vec<&[f64]>> =
+                    let each: Option<Vec<(&[f64], usize)>> =
                         (0..lanes).map(|l| source.held_rows(chunk[l])).collect();
                     let each = each?;
-                    Some(std::array::from_fn(|l| each[l.min(lanes - 1)]))
+                    let stride = each[0].1;
+                    assert!(each.iter().all(|e| e.1 == stride), "one stride a batch");
+                    Some(ChunkRows {
+                        lanes: std::array::from_fn(|l| each[l.min(lanes - 1)].0),
+                        stride,
+                    })
                 })
                 .collect()
         };
@@ -243,11 +255,16 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
         if let Some(sine) = &mut self.sines[if self.shared { 0 } else { chunk }] {
             return sine.eval(n, times, with_rate, speeds, rates);
         }
-        if let Some(Some(rows)) = self.rows.get(chunk) {
+        if let Some(Some(ChunkRows {
+            lanes: rows,
+            stride,
+        })) = self.rows.get(chunk)
+        {
             // Held rows (a single node, zero rates): lane l's row `step` is `n` doubles in
-            // place; the rows `PREFETCH_STEPS` ahead are asked for now (each lane is a stream
-            // of its own, more than the hardware prefetcher follows).
-            let at = step * n;
+            // place at `step * stride`; the rows `PREFETCH_STEPS` ahead are asked for now
+            // (each lane of a trajectory-major batch is a stream of its own, more than the
+            // hardware prefetcher follows; a time-major one's steps are pages apart).
+            let (at, ahead) = (step * stride, (step + PREFETCH_STEPS) * stride);
             if n == 4 {
                 // Four rotors: each lane's row straight into the lanes (an in-register
                 // transpose, `Shuffle::from_rows4`), no trip through `asked_speeds`.
@@ -255,7 +272,7 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
                 for l in 0..8 {
                     let data = rows[l];
                     if l < L::W {
-                        prefetch(data, at + PREFETCH_STEPS * n);
+                        prefetch(data, ahead);
                     }
                     four[l] = data[at..at + 4].try_into().expect("4 rotors");
                 }
@@ -268,7 +285,7 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             let asked = &mut self.asked_speeds;
             for l in 0..L::W {
                 let data = rows[l];
-                prefetch(data, at + PREFETCH_STEPS * n);
+                prefetch(data, ahead);
                 let row = &data[at..at + n];
                 for i in 0..n {
                     asked[i][l] = row[i];
