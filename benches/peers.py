@@ -316,7 +316,7 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
     (B, N, 4), the trajectory stored into a reused buffer on both sides; the same with one
     shared (N, 4) input, with the final state only (the compute-bound rate), and with a
     diagonal quadratic cost accumulated instead of storing (fastrotor ``cost=``, numba in its
-    prange loop). Checks the two costs agree first. The rows run in turn, ``rounds`` times
+    prange loop), also on the inputs time-major. Checks the two costs agree first. The rows run in turn, ``rounds`` times
     (after one warm-up each), so that each round's ratios compare runs seconds apart on a
     machine whose speed drifts; ``add`` gets each row's best time, the result is every round's
     time per row."""
@@ -325,6 +325,7 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
     x0 = native_x0(q0)
     each = VEH.hover_speed + rng.uniform(-2.0, 2.0, size=(batch, steps, VEH.n_rotors))
     shared = np.ascontiguousarray(each[0])
+    by_step = np.ascontiguousarray(each.transpose(1, 0, 2)).transpose(1, 0, 2)
     qd = np.linspace(1.0, 2.0, 12)
     rd = np.full(VEH.n_rotors, 1e-3)
     ref = np.zeros(12)
@@ -348,6 +349,9 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
             lambda: final.rollout(q0, each, threads=threads, on_error="nan"),
         "fastrotor per-trajectory input, cost":
             lambda: sim.rollout(q0, each, threads=threads, cost=cost, on_error="nan"),
+        # The same speeds time-major, (N, B, 4) in memory, passed as a (B, N, 4) view (no copy).
+        "fastrotor per-trajectory input time-major, cost":
+            lambda: sim.rollout(q0, by_step, threads=threads, cost=cost, on_error="nan"),
     }
     if numba_run is not None:
         runs["numba prange per-trajectory input, stored, out reused"] = lambda: numba_run.held(x0, each, threads, buf)

@@ -328,18 +328,25 @@ impl<'a, L: Lane> LaneCost<'a, L> {
         }
     }
 
-    /// [`QuadraticCost::input`].
+    /// [`QuadraticCost::input`] of the speeds `u` (one lane vector a rotor).
     #[inline(always)]
-    pub(crate) fn input(&self, u: impl Fn(usize) -> L) -> L {
+    pub(crate) fn input(&self, u: &[L]) -> L {
         let Some(s) = &self.splat else {
-            return self.cost.input(u);
+            return self.cost.input(
+                #[inline(always)]
+                |i| u[i],
+            );
         };
+        // Every slice as long as `u`, so that the loop indexes with no bounds checks (they
+        // measured 59 instructions a chunk step on the AVX2 kernel, a third of the cost's).
+        let n = u.len();
+        let (r, u_ref) = (&s.r[..n], &s.u_ref[..n]);
         diagonal_form(
-            s.r.len(),
+            n,
             #[inline(always)]
-            |i| s.r[i],
+            |i| r[i],
             #[inline(always)]
-            |i| u(i) - s.u_ref[i],
+            |i| u[i] - u_ref[i],
         )
     }
 }
@@ -429,7 +436,7 @@ mod tests {
                     "state {k}"
                 );
             }
-            let (a, b) = (lanes.input(|i| u[i]), cost.input(|i| u[i]));
+            let (a, b) = (lanes.input(u), cost.input(|i| u[i]));
             assert_eq!(
                 a.to_array().map(f64::to_bits),
                 b.to_array().map(f64::to_bits),

@@ -268,12 +268,11 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             if n == 4 {
                 // Four rotors: each lane's row straight into the lanes (an in-register
                 // transpose, `Shuffle::from_rows4`), no trip through `asked_speeds`.
+                // (Rows `W..` stay unread: on 4-wide lanes `from_rows4` takes four.)
                 let mut four = [&[0.0; 4]; 8];
-                for l in 0..8 {
+                for l in 0..L::W {
                     let data = rows[l];
-                    if l < L::W {
-                        prefetch(data, ahead);
-                    }
+                    prefetch(data, ahead);
                     four[l] = data[at..at + 4].try_into().expect("4 rotors");
                 }
                 let [s0, s1, s2, s3] = L::from_rows4(four);
@@ -323,6 +322,13 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
     #[inline(always)]
     pub(super) fn command(&self, stage: usize, rotor: usize) -> L {
         self.speeds[self.nodes.node[stage] * self.n_rotors + rotor]
+    }
+
+    /// Every rotor's speed (the commands) at stage `stage`, from the speeds last evaluated.
+    #[inline(always)]
+    pub(super) fn commands(&self, stage: usize) -> &[L] {
+        let d = self.nodes.node[stage] * self.n_rotors;
+        &self.speeds[d..d + self.n_rotors]
     }
 
     /// Stage `stage`'s node: its drive is `drives[node(stage)]` of [`TaskSpeeds::mix`].

@@ -365,7 +365,7 @@ pub(super) fn task<
                     q
                 };
                 costs[c] = costs[c] + cost.state(k, job.steps, &qk);
-                costs[c] = costs[c] + cost.input(|r| speeds.command(0, r));
+                costs[c] = costs[c] + cost.input(speeds.commands(0));
             }
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
