@@ -359,12 +359,15 @@ pub(super) fn task<
             let mut q = native;
             q[6..].copy_from_slice(&rates);
             if let Some(cost) = &lane_cost {
+                // (By reference: a copy of the twelve lanes measured 22 instructions a step.)
+                let q0;
                 let qk = if k == 0 {
-                    q0_lanes(job, &trajectories[c])
+                    q0 = q0_lanes(job, &trajectories[c]);
+                    &q0
                 } else {
-                    q
+                    &q
                 };
-                costs[c] = costs[c] + cost.state(k, job.steps, &qk);
+                costs[c] = costs[c] + cost.state(k, job.steps, qk);
                 costs[c] = costs[c] + cost.input(speeds.commands(0));
             }
             // The first sample is q0 itself, written by `start`.
