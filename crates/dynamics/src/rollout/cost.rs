@@ -337,8 +337,9 @@ impl<'a, L: Lane> LaneCost<'a, L> {
                 |i| u[i],
             );
         };
-        // Every slice as long as `u`, so that the loop indexes with no bounds checks (they
-        // measured 59 instructions a chunk step on the AVX2 kernel, a third of the cost's).
+        // Every slice as long as `u`, so that the loop indexes with no bounds checks (with
+        // them, its indexing, range and compare lines were 59 instructions a chunk step on the
+        // AVX2 kernel, a third of what the cost adds; callgrind, `benches/RESULTS.md`).
         let n = u.len();
         let (r, u_ref) = (&s.r[..n], &s.u_ref[..n]);
         diagonal_form(

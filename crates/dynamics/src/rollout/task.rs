@@ -359,7 +359,8 @@ pub(super) fn task<
             let mut q = native;
             q[6..].copy_from_slice(&rates);
             if let Some(cost) = &lane_cost {
-                // (By reference: a copy of the twelve lanes measured 22 instructions a step.)
+                // (By reference: the copy of twelve lanes it replaces was 22 instructions a
+                // chunk step on the AVX2 kernel, callgrind.)
                 let q0;
                 let qk = if k == 0 {
                     q0 = q0_lanes(job, &trajectories[c]);
