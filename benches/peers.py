@@ -316,10 +316,10 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
     (B, N, 4), the trajectory stored into a reused buffer on both sides; the same with one
     shared (N, 4) input, with the final state only (the compute-bound rate), and with a
     diagonal quadratic cost accumulated instead of storing (fastrotor ``cost=``, numba in its
-    prange loop), also on the inputs time-major. Checks the two costs agree first. The rows run in turn, ``rounds`` times
-    (after one warm-up each), so that each round's ratios compare runs seconds apart on a
-    machine whose speed drifts; ``add`` gets each row's best time, the result is every round's
-    time per row."""
+    prange loop), also on the inputs time-major. Checks the two costs agree first. The rows run
+    in turn, ``rounds`` times (after one warm-up each, ``ROW_PAUSE`` apart), so that each
+    round's ratios compare runs seconds apart on a machine whose speed drifts; ``add`` gets each
+    row's best time, the result is every round's time per row."""
     rng = np.random.default_rng(2)
     q0 = q0_batch(batch)
     x0 = native_x0(q0)
@@ -365,9 +365,17 @@ def per_trajectory_input_rows(add: Callable[..., None], numba_run: Any, batch: i
             t0 = time.perf_counter()
             f()
             times[k].append(time.perf_counter() - t0)
+            time.sleep(ROW_PAUSE)
     for k, ts in times.items():
         add(k, "ne", batch, steps, threads, min(ts))
     return times
+
+
+#: Seconds between two timed rows of ``per_trajectory_input_rows`` (outside the timing), so that
+#: no row runs in the aftermath of the one before: without it the row after numba's (perhaps
+#: its workers still spinning after their parallel region) measured 0.65-0.68 of compute-bound,
+#: with it 0.72-0.78, the other rows about unchanged (benches/RESULTS.md, session 10).
+ROW_PAUSE = 0.3
 
 
 def only_per_trajectory(numba_run: Any, batch: int, steps: int, threads: int, rounds: int) -> None:
