@@ -62,13 +62,18 @@ fn main() {
         vec![hover; 4],
     )
     .unwrap();
-    // `-tm` modes: the same speeds time-major, `(steps, batch, 4)` in memory.
-    let time_major: Vec<f64> = (0..steps * batch * 4)
-        .map(|j| {
-            let (t, b, i) = (j / (batch * 4), (j / 4) % batch, j % 4);
-            each[(b * steps + t) * 4 + i]
-        })
-        .collect();
+    // `-tm` modes: the same speeds time-major, `(steps, batch, 4)` in memory (made only for
+    // them: a second copy of the inputs, and instructions callgrind would count).
+    let time_major: Vec<f64> = if mode.ends_with("-tm") {
+        (0..steps * batch * 4)
+            .map(|j| {
+                let (t, b, i) = (j / (batch * 4), (j / 4) % batch, j % 4);
+                each[(b * steps + t) * 4 + i]
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let pert = if mode.ends_with("-tm") {
         HeldBatch::time_major(&time_major, batch, steps, 4).unwrap()
     } else {

@@ -98,15 +98,17 @@ fn first_bad_speed(data: &[f64]) -> Option<usize> {
         .map(|i| start + i)
 }
 
+/// The error for the bad speed `got` at `at` (e.g. `u[2, 3, 1]`).
+fn bad_speed(at: String, got: f64) -> Error {
+    Error::invalid(at, "a finite rotor speed >= 0 (rad/s)", got)
+}
+
 /// Checks finite, non-negative speeds in a row-major `(rows, n_rotors)` array; the error names
 /// the first bad element as `name[row, rotor]`.
 pub fn check_speeds(data: &[f64], n_rotors: usize, name: &str) -> Result<()> {
     if let Some(pos) = first_bad_speed(data) {
-        return Err(Error::invalid(
-            format!("{name}[{}, {}]", pos / n_rotors, pos % n_rotors),
-            "a finite rotor speed >= 0 (rad/s)",
-            data[pos],
-        ));
+        let at = format!("{name}[{}, {}]", pos / n_rotors, pos % n_rotors);
+        return Err(bad_speed(at, data[pos]));
     }
     Ok(())
 }
@@ -499,9 +501,8 @@ impl<'a> InputBatch for HeldBatch<'a> {
         let Some((b, (step, rotor))) = bad else {
             return Ok(());
         };
-        Err(Error::invalid(
+        Err(bad_speed(
             format!("u[{b}, {step}, {rotor}]"),
-            "a finite rotor speed >= 0 (rad/s)",
             self.trajectory(b).speed(rotor, step, 0.0),
         ))
     }
