@@ -5,7 +5,7 @@
 //! diagonal cost), and the `pert-` modes with `-tm` appended on the same inputs time-major
 //! (`HeldBatch::time_major`). The modes run in turn, `REPS` rounds, on the same inputs; per mode
 //! it prints the best wall rate, the best CPU-ns per trajectory step, the median over the rounds
-//! of its time over the first mode's in the same round (this machine's speed drifts: compare
+//! of its rate over the first mode's in the same round (this machine's speed drifts: compare
 //! within a round) and a checksum of the output (equal bits: equal results). E.g.
 //! `valgrind --tool=callgrind target/release/examples/pertraj_probe pert-final 256 200 1 1` for
 //! instruction counts.

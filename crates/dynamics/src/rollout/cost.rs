@@ -304,7 +304,13 @@ impl<'a, L: Lane> LaneCost<'a, L> {
     #[inline(always)]
     pub(crate) fn state(&self, k: usize, steps: usize, q: impl Fn(usize) -> L) -> L {
         let Some(s) = &self.splat else {
-            return self.cost.state(k, steps, &std::array::from_fn(q));
+            // (A loop, not `std::array::from_fn`: out of line, it would lack the kernel's
+            // target features, `lanes.rs`.)
+            let mut sample = [L::splat(0.0); 12];
+            for i in 0..12 {
+                sample[i] = q(i);
+            }
+            return self.cost.state(k, steps, &sample);
         };
         let w = if k == steps { &s.q_final } else { &s.q };
         match &s.reference {

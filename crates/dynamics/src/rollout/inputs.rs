@@ -283,8 +283,9 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             // apart).
             let (at, ahead) = (step * stride, (step + PREFETCH_STEPS) * stride);
             let fetch = step & (per_line - 1) == 0;
-            assert!(at + n <= *len, "held row {step} out of its input");
             if n == 4 {
+                // One bounds check for every lane (the general path below slices each row).
+                assert!(at + 4 <= *len, "held row {step} out of its input");
                 // Four rotors: each lane's row straight into the lanes (an in-register
                 // transpose, `Shuffle::from_rows4`), no trip through `asked_speeds`.
                 // (Rows `W..` stay unread: on 4-wide lanes `from_rows4` takes four.)

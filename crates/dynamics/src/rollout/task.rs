@@ -371,7 +371,10 @@ pub(super) fn task<
             }
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
-                let q: LaneState<L> = std::array::from_fn(q_at);
+                // (Copied in, not `std::array::from_fn`: out of line, it would lack the
+                // kernel's target features, `lanes.rs`.)
+                let mut q = native;
+                q[6..].copy_from_slice(&rates);
                 out.write_lanes(&q, alive[c], c * w, slot);
                 out.write_speeds(&xc, 12, alive[c], c * w, slot);
             }
