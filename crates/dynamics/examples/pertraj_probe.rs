@@ -1,5 +1,5 @@
 //! Probe of issue 13's rows without Python (for callgrind, which has no AVX-512: it runs the AVX2
-//! kernel): `cargo run --release --example pertraj_probe -- MODES B N THREADS REPS`, MODES one or
+//! kernel): `cargo run --release --example pertraj_probe -- MODES B N THREADS REPS [avx2]`, MODES one or
 //! more (comma-separated) of `shared-final` (the compute-bound row), `shared-stored`,
 //! `pert-final`, `pert-stored`, `pert-cost` (per-trajectory held inputs `(B, N, 4)`, ode4 N-E,
 //! diagonal cost), and the `pert-` modes with `-tm` appended on the same inputs time-major
@@ -8,12 +8,13 @@
 //! of its rate over the first mode's in the same round (this machine's speed drifts: compare
 //! within a round) and a checksum of the output (equal bits: equal results). E.g.
 //! `valgrind --tool=callgrind target/release/examples/pertraj_probe pert-final 256 200 1 1` for
-//! instruction counts.
+//! instruction counts. A sixth argument `avx2` runs the AVX2 kernel on a CPU with AVX-512 too
+//! (the kernel callgrind counts, timed).
 use std::time::Instant;
 
 use fastrotor_dynamics::rollout::{QuadraticCost, Weights};
 use fastrotor_dynamics::{
-    HeldBatch, HeldSpeeds, Record, Scheme, Shared, SimConfig, Simulator, State, Vehicle,
+    HeldBatch, HeldSpeeds, Kernel, Record, Scheme, Shared, SimConfig, Simulator, State, Vehicle,
 };
 
 fn main() {
@@ -23,6 +24,11 @@ fn main() {
     let steps: usize = a[3].parse().unwrap();
     let threads: usize = a[4].parse().unwrap();
     let reps: usize = a[5].parse().unwrap();
+    let kernel = match a.get(6).map(String::as_str) {
+        None => Kernel::Auto,
+        Some("avx2") => Kernel::Avx2,
+        Some(other) => panic!("kernel: expected avx2 or nothing, got {other:?}"),
+    };
     let veh = Vehicle::paper();
     let hover = veh.hover_speed();
     let mut seed = 7u64;
@@ -50,6 +56,7 @@ fn main() {
                 ..SimConfig::default()
             },
         )
+        .and_then(|s| s.with_kernel(kernel))
         .unwrap()
     };
     let (sim_all, sim_final) = (sim(Record::All), sim(Record::Final));

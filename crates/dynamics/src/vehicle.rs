@@ -631,17 +631,34 @@ impl RotorColumn<f64> {
 ///
 /// summed rotor by rotor from zero (the same operations on `f64` and on every vector lane).
 #[inline(always)]
-// Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
-#[allow(clippy::needless_range_loop)]
 pub(crate) fn mix<L: Lane>(
     columns: &[RotorColumn<L>],
     speed: impl Fn(usize) -> L,
     rate: impl Fn(usize) -> L,
     with_rate: bool,
 ) -> Drive<L> {
+    // The switch taken once, outside the rotor loop, so that each copy of the loop is
+    // straight-line (a per-rotor test was 7 instructions a chunk step of the fast kernels'
+    // per-trajectory path, callgrind, `benches/RESULTS.md` session 13).
+    if with_rate {
+        mix_rotors::<L, true>(columns, speed, rate)
+    } else {
+        mix_rotors::<L, false>(columns, speed, rate)
+    }
+}
+
+/// [`mix`]'s sums, `WITH_RATE` known.
+#[inline(always)]
+// Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
+#[allow(clippy::needless_range_loop)]
+fn mix_rotors<L: Lane, const WITH_RATE: bool>(
+    columns: &[RotorColumn<L>],
+    speed: impl Fn(usize) -> L,
+    rate: impl Fn(usize) -> L,
+) -> Drive<L> {
     let mut d = Drive::zero();
     for i in 0..columns.len() {
-        columns[i].add_to(&mut d, speed(i), || rate(i), with_rate);
+        columns[i].add_to(&mut d, speed(i), || rate(i), WITH_RATE);
     }
     d
 }

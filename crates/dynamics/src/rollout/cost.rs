@@ -276,8 +276,11 @@ pub(crate) struct LaneCost<'a, L: Lane> {
 struct Splat<L: Lane> {
     q: [L; 12],
     q_final: [L; 12],
-    /// The reference when it is one row for every sample.
-    reference: Option<[L; 12]>,
+    /// The reference row of the current step ([`LaneCost::at`]): the one row for every sample
+    /// splat once, or a sampled reference's row `k` splat at step `k`.
+    reference: [L; 12],
+    /// The reference is sampled: one row a step.
+    sampled: bool,
     r: Vec<L>,
     u_ref: Vec<L>,
 }
@@ -287,11 +290,15 @@ impl<'a, L: Lane> LaneCost<'a, L> {
         let diagonal = |w: &Weights| -> [L; 12] { std::array::from_fn(|i| L::splat(w.w[i * 13])) };
         let splat = (cost.q.diagonal && cost.q_final.diagonal && cost.r.diagonal).then(|| {
             let n = cost.r.n;
+            let sampled = cost.reference.len() != 12;
             Splat {
                 q: diagonal(&cost.q),
                 q_final: diagonal(&cost.q_final),
-                reference: (cost.reference.len() == 12)
-                    .then(|| std::array::from_fn(|i| L::splat(cost.reference[i]))),
+                // (A sampled reference's rows are splat step by step.)
+                reference: std::array::from_fn(|i| {
+                    L::splat(if sampled { 0.0 } else { cost.reference[i] })
+                }),
+                sampled,
                 r: (0..n).map(|i| L::splat(cost.r.w[i * n + i])).collect(),
                 u_ref: cost.u_ref.iter().map(|&u| L::splat(u)).collect(),
             }
@@ -299,38 +306,73 @@ impl<'a, L: Lane> LaneCost<'a, L> {
         Self { cost, splat }
     }
 
+    /// The cost's terms at step `k` of `steps`, for every chunk of the task: what depends on
+    /// the step alone (the weights, the reference row) chosen once a step, not once a chunk
+    /// (it was 10 instructions a chunk step on the AVX2 kernel, callgrind, `benches/RESULTS.md`
+    /// session 13).
+    #[inline(always)]
+    pub(crate) fn at(&mut self, k: usize, steps: usize) -> StepCost<'_, L> {
+        let (cost, Some(s)) = (self.cost, &mut self.splat) else {
+            return StepCost::General {
+                cost: self.cost,
+                k,
+                steps,
+            };
+        };
+        if s.sampled {
+            let b = &cost.reference[k * 12..k * 12 + 12];
+            for i in 0..12 {
+                s.reference[i] = L::splat(b[i]);
+            }
+        }
+        StepCost::Diagonal {
+            w: if k == steps { &s.q_final } else { &s.q },
+            reference: &s.reference,
+            r: &s.r,
+            u_ref: &s.u_ref,
+        }
+    }
+}
+
+/// A [`LaneCost`] at one step ([`LaneCost::at`]).
+#[derive(Debug)]
+pub(crate) enum StepCost<'c, L: Lane> {
+    /// Diagonal weights, splat: the state's (`Q`, or `Q_N` at the last sample) and the input's.
+    Diagonal {
+        w: &'c [L; 12],
+        reference: &'c [L; 12],
+        r: &'c [L],
+        u_ref: &'c [L],
+    },
+    /// Any weights: the cost's own sums.
+    General {
+        cost: &'c QuadraticCost,
+        k: usize,
+        steps: usize,
+    },
+}
+
+impl<L: Lane> StepCost<'_, L> {
     /// [`QuadraticCost::state`] of the sample whose component `i` is `q(i)` (read where it is,
     /// not copied into an array of its own first).
     #[inline(always)]
-    pub(crate) fn state(&self, k: usize, steps: usize, q: impl Fn(usize) -> L) -> L {
-        let Some(s) = &self.splat else {
-            // (A loop, not `std::array::from_fn`: out of line, it would lack the kernel's
-            // target features, `lanes.rs`.)
-            let mut sample = [L::splat(0.0); 12];
-            for i in 0..12 {
-                sample[i] = q(i);
-            }
-            return self.cost.state(k, steps, &sample);
-        };
-        let w = if k == steps { &s.q_final } else { &s.q };
-        match &s.reference {
-            Some(b) => diagonal_form(
+    pub(crate) fn state(&self, q: impl Fn(usize) -> L) -> L {
+        match self {
+            Self::Diagonal { w, reference, .. } => diagonal_form(
                 12,
                 #[inline(always)]
                 |i| w[i],
                 #[inline(always)]
-                |i| q(i) - b[i],
+                |i| q(i) - reference[i],
             ),
-            None => {
-                // A sampled reference: its row k.
-                let b = &self.cost.reference[k * 12..k * 12 + 12];
-                diagonal_form(
-                    12,
-                    #[inline(always)]
-                    |i| w[i],
-                    #[inline(always)]
-                    |i| q(i) - L::splat(b[i]),
-                )
+            Self::General { cost, k, steps } => {
+                // (A loop, not `std::array::from_fn`: out of line, it would lack the kernel's
+                // target features, `lanes.rs`.)
+                let mut sample = [L::splat(0.0); 12];
+                for i in 0..12 {
+                    sample[i] = q(i);
+                }
+                cost.state(*k, *steps, &sample)
             }
         }
     }
@@ -338,24 +380,27 @@ impl<'a, L: Lane> LaneCost<'a, L> {
     /// [`QuadraticCost::input`] of the speeds `u` (one lane vector a rotor).
     #[inline(always)]
     pub(crate) fn input(&self, u: &[L]) -> L {
-        let Some(s) = &self.splat else {
-            return self.cost.input(
+        match self {
+            Self::Diagonal { r, u_ref, .. } => {
+                // Every slice as long as `u`, so that the loop indexes with no bounds checks
+                // (with them, its indexing, range and compare lines were 59 instructions a
+                // chunk step on the AVX2 kernel, a third of what the cost adds; callgrind,
+                // `benches/RESULTS.md`).
+                let n = u.len();
+                let (r, u_ref) = (&r[..n], &u_ref[..n]);
+                diagonal_form(
+                    n,
+                    #[inline(always)]
+                    |i| r[i],
+                    #[inline(always)]
+                    |i| u[i] - u_ref[i],
+                )
+            }
+            Self::General { cost, .. } => cost.input(
                 #[inline(always)]
                 |i| u[i],
-            );
-        };
-        // Every slice as long as `u`, so that the loop indexes with no bounds checks (with
-        // them, its indexing, range and compare lines were 59 instructions a chunk step on the
-        // AVX2 kernel, a third of what the cost adds; callgrind, `benches/RESULTS.md`).
-        let n = u.len();
-        let (r, u_ref) = (&s.r[..n], &s.u_ref[..n]);
-        diagonal_form(
-            n,
-            #[inline(always)]
-            |i| r[i],
-            #[inline(always)]
-            |i| u[i] - u_ref[i],
-        )
+            ),
+        }
     }
 }
 
@@ -435,16 +480,17 @@ mod tests {
     #[test]
     fn lane_cost_is_the_cost_bit_for_bit() {
         fn same<L: Lane>(cost: &QuadraticCost, steps: usize, q: &[L; 12], u: &[L; 4]) {
-            let lanes = LaneCost::<L>::new(cost);
+            let mut lanes = LaneCost::<L>::new(cost);
             for k in [0, 1, steps] {
-                let (a, b) = (lanes.state(k, steps, |i| q[i]), cost.state(k, steps, q));
+                let a = lanes.at(k, steps).state(|i| q[i]);
+                let b = cost.state(k, steps, q);
                 assert_eq!(
                     a.to_array().map(f64::to_bits),
                     b.to_array().map(f64::to_bits),
                     "state {k}"
                 );
             }
-            let (a, b) = (lanes.input(u), cost.input(|i| u[i]));
+            let (a, b) = (lanes.at(0, steps).input(u), cost.input(|i| u[i]));
             assert_eq!(
                 a.to_array().map(f64::to_bits),
                 b.to_array().map(f64::to_bits),

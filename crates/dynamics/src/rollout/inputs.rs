@@ -259,16 +259,9 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
     /// stage times are `times`.
     #[inline(always)]
     pub(super) fn evaluate(&mut self, chunk: usize, step: usize, times: &[f64]) {
-        let (n, with_rate) = (self.n_rotors, self.with_rate);
-        let (speeds, rates) = (&mut self.speeds, &mut self.rates);
-        let mut at = [0.0; MAX_STAGES];
-        for d in 0..self.nodes.count {
-            at[d] = times[self.nodes.first[d]];
-        }
-        let times = &at[..self.nodes.count];
-        if let Some(sine) = &mut self.sines[if self.shared { 0 } else { chunk }] {
-            return sine.eval(n, times, with_rate, speeds, rates);
-        }
+        let n = self.n_rotors;
+        // Held rows first: they need no stage times and have no sinusoid (every instruction
+        // of a chunk step counts on this path, `benches/RESULTS.md`, session 13).
         if let Some(Some(ChunkRows {
             lanes: rows,
             stride,
@@ -281,6 +274,7 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
             // line at a time (each lane of a trajectory-major batch is a stream of its own,
             // more than the hardware prefetcher follows; a time-major one's steps are pages
             // apart).
+            let speeds = &mut self.speeds;
             let (at, ahead) = (step * stride, (step + PREFETCH_STEPS) * stride);
             let fetch = step & (per_line - 1) == 0;
             if n == 4 {
@@ -319,6 +313,16 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
                 self.unsound = self.unsound.or_bits(speeds[i]);
             }
             return;
+        }
+        let with_rate = self.with_rate;
+        let (speeds, rates) = (&mut self.speeds, &mut self.rates);
+        let mut at = [0.0; MAX_STAGES];
+        for d in 0..self.nodes.count {
+            at[d] = times[self.nodes.first[d]];
+        }
+        let times = &at[..self.nodes.count];
+        if let Some(sine) = &mut self.sines[if self.shared { 0 } else { chunk }] {
+            return sine.eval(n, times, with_rate, speeds, rates);
         }
         let (asked, asked_rates) = (&mut self.asked_speeds, &mut self.asked_rates);
         self.source.ask(

@@ -227,7 +227,7 @@ pub(super) fn task<
     let mut times = [0.0; MAX_STAGES];
     let mut slot = 0;
     // The chunks' costs so far (with `job.cost`), and the cost's lanes.
-    let lane_cost = job.cost.map(|sink| LaneCost::<L>::new(sink.cost));
+    let mut lane_cost = job.cost.map(|sink| LaneCost::<L>::new(sink.cost));
     let mut costs = [L::splat(0.0); GROUP];
     for k in 0..=job.steps {
         if job.cancel.polled_at(k) {
@@ -242,6 +242,8 @@ pub(super) fn task<
         let last = k == job.steps;
         stage_times(tab, k, h, &mut times);
         let times = &times[..tab.stages];
+        // The cost's terms at this step, the same for every chunk.
+        let step_cost = lane_cost.as_mut().map(|c| c.at(k, job.steps));
         if FX && same_wind && !last {
             winds[0].at(&wind_nodes, k, times, &mut wind);
         }
@@ -282,13 +284,13 @@ pub(super) fn task<
             if last {
                 // No step follows: the last sample converts on its own.
                 let q = M::q_from_native(&axes, &native, &trig);
-                if let Some(cost) = &lane_cost {
+                if let Some(cost) = &step_cost {
                     let q = if k == 0 {
                         q0_lanes(job, &trajectories[c])
                     } else {
                         q
                     };
-                    costs[c] = costs[c] + cost.state(k, job.steps, |i| q[i]);
+                    costs[c] = costs[c] + cost.state(|i| q[i]);
                 }
                 if keep && k > 0 {
                     out.write_lanes(&q, alive[c], c * w, slot);
@@ -358,13 +360,13 @@ pub(super) fn task<
             // same bits as converting, without a second R, W^-1 and 1 / det W per sample.
             // Component i of q: native row i for i < 6, rates row i - 6 after.
             let q_at = |i: usize| if i < 6 { native[i] } else { rates[i - 6] };
-            if let Some(cost) = &lane_cost {
+            if let Some(cost) = &step_cost {
                 // The sample read in place, through `q_at` (no array of q).
                 let state = if k == 0 {
                     let q0 = q0_lanes(job, &trajectories[c]);
-                    cost.state(k, job.steps, |i| q0[i])
+                    cost.state(|i| q0[i])
                 } else {
-                    cost.state(k, job.steps, q_at)
+                    cost.state(q_at)
                 };
                 costs[c] = costs[c] + state;
                 costs[c] = costs[c] + cost.input(speeds.commands(0));
