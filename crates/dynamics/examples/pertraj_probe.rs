@@ -1,6 +1,6 @@
 //! Probe of issue 13's rows without Python (for callgrind, which has no AVX-512: it runs the AVX2
-//! kernel): `cargo run --release --example pertraj_probe -- MODES B N THREADS REPS [avx2]`, MODES one or
-//! more (comma-separated) of `shared-final` (the compute-bound row), `shared-stored`,
+//! kernel): `cargo run --release --example pertraj_probe -- MODES B N THREADS REPS [avx2]`,
+//! MODES one or more (comma-separated) of `shared-final` (the compute-bound row), `shared-stored`,
 //! `pert-final`, `pert-stored`, `pert-cost` (per-trajectory held inputs `(B, N, 4)`, ode4 N-E,
 //! diagonal cost), and the `pert-` modes with `-tm` appended on the same inputs time-major
 //! (`HeldBatch::time_major`). The modes run in turn, `REPS` rounds, on the same inputs; per mode

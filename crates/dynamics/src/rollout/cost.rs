@@ -223,13 +223,17 @@ impl QuadraticCost {
     /// `e_k^T Q e_k` of sample `k` of `steps` (`Q_N` at `k = steps`).
     #[inline(always)]
     pub(crate) fn state<L: Lane>(&self, k: usize, steps: usize, q: &[L; 12]) -> L {
-        let rows = self.reference.len() / 12;
-        let r = if rows == 1 { 0 } else { k };
         let w = if k == steps { &self.q_final } else { &self.q };
-        let b: &[f64; 12] = self.reference[r * 12..r * 12 + 12]
+        w.quad12(q, self.reference_row(k))
+    }
+
+    /// `r_k`: row `k` of a sampled reference, or its one row.
+    #[inline(always)]
+    fn reference_row(&self, k: usize) -> &[f64; 12] {
+        let r = if self.reference.len() == 12 { 0 } else { k };
+        self.reference[r * 12..r * 12 + 12]
             .try_into()
-            .expect("12 values");
-        w.quad12(q, b)
+            .expect("12 values")
     }
 
     /// `(u - u_ref)^T R (u - u_ref)`.
@@ -276,8 +280,8 @@ pub(crate) struct LaneCost<'a, L: Lane> {
 struct Splat<L: Lane> {
     q: [L; 12],
     q_final: [L; 12],
-    /// The reference row of the current step ([`LaneCost::at`]): the one row for every sample
-    /// splat once, or a sampled reference's row `k` splat at step `k`.
+    /// The reference row of the current step ([`LaneCost::at`]): the one row for every sample,
+    /// or a sampled reference's row `k` at step `k`.
     reference: [L; 12],
     /// The reference is sampled: one row a step.
     sampled: bool,
@@ -290,15 +294,12 @@ impl<'a, L: Lane> LaneCost<'a, L> {
         let diagonal = |w: &Weights| -> [L; 12] { std::array::from_fn(|i| L::splat(w.w[i * 13])) };
         let splat = (cost.q.diagonal && cost.q_final.diagonal && cost.r.diagonal).then(|| {
             let n = cost.r.n;
-            let sampled = cost.reference.len() != 12;
+            let r0 = cost.reference_row(0);
             Splat {
                 q: diagonal(&cost.q),
                 q_final: diagonal(&cost.q_final),
-                // (A sampled reference's rows are splat step by step.)
-                reference: std::array::from_fn(|i| {
-                    L::splat(if sampled { 0.0 } else { cost.reference[i] })
-                }),
-                sampled,
+                reference: std::array::from_fn(|i| L::splat(r0[i])),
+                sampled: cost.reference.len() != 12,
                 r: (0..n).map(|i| L::splat(cost.r.w[i * n + i])).collect(),
                 u_ref: cost.u_ref.iter().map(|&u| L::splat(u)).collect(),
             }
@@ -312,15 +313,13 @@ impl<'a, L: Lane> LaneCost<'a, L> {
     /// session 13).
     #[inline(always)]
     pub(crate) fn at(&mut self, k: usize, steps: usize) -> StepCost<'_, L> {
-        let (cost, Some(s)) = (self.cost, &mut self.splat) else {
-            return StepCost::General {
-                cost: self.cost,
-                k,
-                steps,
-            };
+        let cost = self.cost;
+        let Some(s) = &mut self.splat else {
+            return StepCost::General { cost, k, steps };
         };
         if s.sampled {
-            let b = &cost.reference[k * 12..k * 12 + 12];
+            // (The one row of an unsampled reference is splat once, in `new`.)
+            let b = cost.reference_row(k);
             for i in 0..12 {
                 s.reference[i] = L::splat(b[i]);
             }

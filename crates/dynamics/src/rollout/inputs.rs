@@ -260,8 +260,8 @@ impl<'a, L: Shuffle> TaskSpeeds<'a, L> {
     #[inline(always)]
     pub(super) fn evaluate(&mut self, chunk: usize, step: usize, times: &[f64]) {
         let n = self.n_rotors;
-        // Held rows first: they need no stage times and have no sinusoid (every instruction
-        // of a chunk step counts on this path, `benches/RESULTS.md`, session 13).
+        // Held rows first: they need no stage times and have no sinusoid (those took about 17
+        // instructions a chunk step on this path; callgrind, `benches/RESULTS.md` session 13).
         if let Some(Some(ChunkRows {
             lanes: rows,
             stride,
