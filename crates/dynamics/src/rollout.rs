@@ -67,6 +67,7 @@ mod sine_lanes;
 pub(crate) mod stepping;
 mod stream;
 mod task;
+mod task_inputs;
 
 pub use cost::{QuadraticCost, Weights};
 #[doc(hidden)]

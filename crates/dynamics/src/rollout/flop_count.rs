@@ -210,8 +210,9 @@ struct EffectsWork<'a> {
 
 impl EffectsWork<'_> {
     /// One stage of model `M` at `z = [x, u]`, as the effects kernel takes it (`task.rs`,
-    /// `stage_derivative` under `effect_drive`): its sines and cosines, the motor pass, the
-    /// right-hand side with the drag; the counts of the motor pass and of the right-hand side.
+    /// `stage_derivative` under `TaskInputs::effect_drive`): its sines and cosines, the motor
+    /// pass, the right-hand side with the drag; the counts of the motor pass and of the
+    /// right-hand side.
     fn stage<M: LaneModel>(&self, z: &[Counted; 16]) -> ([Counted; 16], [OpCounts; 3]) {
         let x: [Counted; 12] = std::array::from_fn(|i| z[i]);
         let t = Trig::of([x[3], x[4], x[5]]);

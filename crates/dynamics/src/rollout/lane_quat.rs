@@ -21,16 +21,16 @@
 
 use nalgebra::Vector3;
 
-use super::inputs::{Nodes, RotorDrive, SpeedSource, TaskSpeeds};
+use super::inputs::SpeedSource;
 use super::kinematics::{dot, mat_vec, Vec3};
-use super::lane_effects::{EffectLanes, WindLanes};
+use super::lane_effects::EffectLanes;
 use super::lane_models::{body_accelerations, VehicleLanes};
 use super::schedule::GROUP;
-use super::task::{effect_drive, finite_rows, stage_times, Fleet, Job, TaskOutput};
+use super::task::{finite_rows, Job, TaskOutput};
+use super::task_inputs::{chunk_trajectories, TaskInputs};
 use crate::error::Result;
 use crate::lanes::{Lane, Shuffle};
 use crate::models::{ModelOptions, NewtonEulerQuat, QuatState};
-use crate::scheme::MAX_STAGES;
 use crate::vehicle::Drive;
 
 /// Components of the native state.
@@ -138,31 +138,14 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
     let chunks = count.div_ceil(w);
     let (tab, h) = (job.tableau, job.dt);
     let n_rotors = job.fleet.get(first).1.n_rotors();
-    let fx = if FX { job.effects } else { None };
-    let motor = fx.is_some_and(|e| e.motor());
+    let motor = FX && job.effects.is_some_and(|e| e.motor());
     let motor_rows = if motor { n_rotors } else { 0 };
     assert!(
         D >= NATIVE + motor_rows,
         "a {D}-component state holds no {motor_rows} motor speeds"
     );
     let mut out = TaskOutput::new((job, first), samples, speeds_out, motor_rows, outcomes);
-    let trajectories: [[usize; 8]; GROUP] =
-        std::array::from_fn(|c| std::array::from_fn(|l| first + (c * w + l).min(count - 1)));
-    let vehicles: Vec<VehicleLanes<L>> = (0..chunks)
-        .map(|c| VehicleLanes::new(|l| job.fleet.get(trajectories[c][l])))
-        .collect();
-    let (effects, winds): (Vec<EffectLanes<L>>, Vec<WindLanes<'_, L>>) = match fx {
-        Some(e) => (0..chunks)
-            .map(|c| {
-                let t = &trajectories[c];
-                (
-                    EffectLanes::new(|l| job.fleet.get(t[l]).1),
-                    WindLanes::new(|l| e.wind(t[l])),
-                )
-            })
-            .unzip(),
-        None => (Vec::new(), Vec::new()),
-    };
+    let trajectories = chunk_trajectories(first, count, w);
     // The conversions need the sequence only.
     let model = NewtonEulerQuat::new(*job.fleet.get(first).0, job.options);
     let u0 = job.effects.map_or(&[][..], |e| e.u0);
@@ -211,47 +194,16 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
             x[c][NATIVE + r] = L::from_fn(|l| u0[trajectories[c][l] * motor_rows + r]);
         }
     }
-    let shared = source.shared();
-    let with_rate = job.options.rotor_acceleration;
-    let nodes = &tab.c[..tab.stages];
-    let mut speeds = TaskSpeeds::new(
-        source,
-        &trajectories[..chunks],
-        w,
-        n_rotors,
-        nodes,
-        with_rate && !motor,
-    );
-    let wind_nodes = Nodes::new(nodes);
-    let mut wind = [[L::splat(0.0); 3]; MAX_STAGES];
-    let same_wind = WindLanes::same(&winds);
-    let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
-    let mut drives = [RotorDrive::zero(); MAX_STAGES];
-    let drives = &mut drives[..tab.stages];
-    let mut times = [0.0; MAX_STAGES];
+    let mut inputs = TaskInputs::<L, FX>::new(job, source, &trajectories[..chunks], motor_rows);
     let mut slot = 0;
     for k in 0..=job.steps {
         if job.cancel.polled_at(k) {
-            for c in 0..chunks {
-                for l in (0..w).filter(|&l| alive[c] & (1 << l) != 0) {
-                    out.stop(c * w + l, slot, crate::Error::Cancelled);
-                }
-            }
+            out.cancel(&alive[..chunks], w, slot);
             break;
         }
         let keep = job.record.keeps(k, job.steps);
         let last = k == job.steps;
-        stage_times(tab, k, h, &mut times);
-        let times = &times[..tab.stages];
-        if FX && same_wind && !last {
-            winds[0].at(&wind_nodes, k, times, &mut wind);
-        }
-        if shared && !last {
-            speeds.evaluate(0, k, times);
-            if same_drive && !motor {
-                speeds.mix(&vehicles[0], drives);
-            }
-        }
+        inputs.step(tab, k, h, last);
         let mut any_alive = false;
         for c in 0..chunks {
             if alive[c] == 0 {
@@ -287,27 +239,17 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
             if last {
                 continue;
             }
-            if !shared {
-                speeds.evaluate(c, k, times);
-            }
-            if !same_drive && !motor {
-                speeds.mix(&vehicles[c], drives);
-            }
+            inputs.chunk(c, k);
             if let Some(sink) = job.cost {
                 let u: Vec<[f64; 8]> = (0..n_rotors)
-                    .map(|r| speeds.command(0, r).to_array())
+                    .map(|r| inputs.speeds.command(0, r).to_array())
                     .collect();
                 for l in (0..w).filter(|&l| alive[c] & (1 << l) != 0) {
                     costs[c * w + l] += sink.cost.input(|r| u[r][l]);
                 }
             }
-            if FX && !same_wind {
-                winds[c].at(&wind_nodes, k, times, &mut wind);
-            }
-            let vehicle = &vehicles[c];
-            let effect = effects.get(c);
-            let speeds = &speeds;
-            let (drives, wind) = (&*drives, &wind);
+            let inputs = &inputs;
+            let (vehicle, effect) = (&inputs.vehicles[c], inputs.effects.get(c));
             let mut next = tab.step_lanes(
                 h,
                 &xc,
@@ -316,25 +258,14 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
                     let mut zd = [L::splat(0.0); D];
                     let xd = match effect {
                         Some(fx) if FX => {
-                            let drive = effect_drive::<L, D>(
-                                fx,
-                                vehicle,
-                                speeds,
-                                &drives[speeds.node(i)],
-                                zi,
-                                &mut zd,
-                                i,
-                                (NATIVE, motor_rows),
-                                with_rate,
-                                wind[i],
-                            );
+                            let drive = inputs.effect_drive(fx, c, i, zi, &mut zd, NATIVE);
                             derivative::<L, true>(vehicle, &job.options, zi, &drive, Some(fx))
                         }
                         _ => derivative::<L, false>(
                             vehicle,
                             &job.options,
                             zi,
-                            &drives[speeds.node(i)].drive(),
+                            &inputs.commanded(i).drive(),
                             None,
                         ),
                     };
@@ -353,11 +284,8 @@ pub(super) fn task<L: Shuffle, const D: usize, const FX: bool>(
         }
     }
     out.finish();
-    speeds.finish();
+    inputs.finish();
     if let Some(sink) = job.cost {
-        for (local, cost) in costs.into_iter().enumerate() {
-            let ok = out.outcomes[local].is_ok();
-            sink.put(first + local, if ok { cost } else { f64::NAN });
-        }
+        out.put_costs(sink, first, |local| costs[local]);
     }
 }

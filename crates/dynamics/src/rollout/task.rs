@@ -1,5 +1,6 @@
 //! One task of the fast kernels: up to [`GROUP`] chunks of `W` trajectories, advanced step by
-//! step.
+//! step (what drives the chunks, their inputs, vehicles and winds, in `task_inputs.rs`, which
+//! `"ne-quat"`'s task in `lane_quat.rs` shares).
 //!
 //! Layout: structure of arrays, `x[i]` holds component `i` of `W` states (a chunk). A task
 //! advances its chunks step by step, so an input shared by the batch (a
@@ -21,14 +22,15 @@
 // Hot loops index on purpose (see `lanes.rs`): iterator adaptors may stay out of line.
 #![allow(clippy::needless_range_loop)]
 
-use super::cost::LaneCost;
+use super::cost::{CostSink, LaneCost};
 use super::failure::SampleCheck;
-use super::inputs::{Nodes, RotorDrive, SpeedSource, TaskSpeeds};
+use super::inputs::{RotorDrive, SpeedSource};
 use super::kinematics::SequenceAxes;
-use super::lane_effects::{EffectLanes, WindLanes};
+use super::lane_effects::EffectLanes;
 use super::lane_models::{LaneModel, LaneState, VehicleLanes};
 use super::schedule::GROUP;
 use super::stream::{Staging, STREAM_BYTES};
+use super::task_inputs::{chunk_trajectories, TaskInputs};
 use super::Record;
 use crate::effects::Wind;
 use crate::error::Result;
@@ -145,42 +147,15 @@ pub(super) fn task<
     let chunks = count.div_ceil(w);
     let (tab, h) = (job.tableau, job.dt);
     let n_rotors = job.fleet.get(first).1.n_rotors();
-    let fx = if FX { job.effects } else { None };
     // With first-order motors the speeds are states: rows 12..12 + n of the chunk's state.
-    let motor = fx.is_some_and(|e| e.motor());
+    let motor = FX && job.effects.is_some_and(|e| e.motor());
     let motor_rows = if motor { n_rotors } else { 0 };
     assert!(
         D >= 12 + motor_rows,
         "a {D}-component state holds no {motor_rows} motor speeds"
     );
     let mut out = TaskOutput::new((job, first), samples, speeds_out, motor_rows, outcomes);
-    // Lane l of chunk c is trajectory trajectories[c][l] (index in the job), the tail
-    // repeating the last one.
-    let trajectories: [[usize; 8]; GROUP] =
-        std::array::from_fn(|c| std::array::from_fn(|l| first + (c * w + l).min(count - 1)));
-    let vehicles: Vec<VehicleLanes<L>> = (0..chunks)
-        .map(|c| VehicleLanes::new(|l| job.fleet.get(trajectories[c][l])))
-        .collect();
-    // A shared vehicle's effect lanes are the same in every chunk: built once.
-    let shared_effects = match (fx, job.fleet) {
-        (Some(_), Fleet::Shared(_, vehicle)) => Some(EffectLanes::<L>::new(|_| vehicle)),
-        _ => None,
-    };
-    let (effects, winds): (Vec<EffectLanes<L>>, Vec<WindLanes<'_, L>>) = match fx {
-        Some(e) => (0..chunks)
-            .map(|c| {
-                let t = &trajectories[c];
-                let mut fx = match &shared_effects {
-                    Some(shared) => shared.clone(),
-                    None => EffectLanes::new(|l| job.fleet.get(t[l]).1),
-                };
-                let wind = WindLanes::new(|l| e.wind(t[l]));
-                fx.calm = matches!(wind, WindLanes::Calm);
-                (fx, wind)
-            })
-            .unzip(),
-        None => (Vec::new(), Vec::new()),
-    };
+    let trajectories = chunk_trajectories(first, count, w);
     let check = SampleCheck::<L>::new(seq, job.dt, job.tol);
     // Bit l of alive[c]: lane l of chunk c is a trajectory still running.
     let mut alive = [0u32; GROUP];
@@ -201,58 +176,21 @@ pub(super) fn task<
             &mut out,
         );
     }
-    let shared = source.shared();
-    // With motors the rotor accelerations are the motor's, not the input's.
-    let with_rate = job.options.rotor_acceleration;
-    let nodes = &tab.c[..tab.stages];
-    let chunk_trajectories = &trajectories[..chunks];
-    let mut speeds = TaskSpeeds::new(
-        source,
-        chunk_trajectories,
-        w,
-        n_rotors,
-        nodes,
-        with_rate && !motor,
-    );
-    let wind_nodes = Nodes::new(nodes);
-    let mut wind = [[L::splat(0.0); 3]; MAX_STAGES];
-    // One wind for the whole task (calm, or the same for every trajectory): evaluated once per
-    // step, not per chunk.
-    let same_wind = WindLanes::same(&winds);
-    // With a shared input and a shared vehicle, every chunk has the same drive: mixed once.
-    let same_drive = shared && matches!(job.fleet, Fleet::Shared(..));
-    // (Evaluating a shared input a step ahead, off the chain of the step, measured no faster.)
-    let mut drives = [RotorDrive::zero(); MAX_STAGES];
-    let drives = &mut drives[..tab.stages];
-    let mut times = [0.0; MAX_STAGES];
+    let mut inputs = TaskInputs::<L, FX>::new(job, source, &trajectories[..chunks], motor_rows);
     let mut slot = 0;
     // The chunks' costs so far (with `job.cost`), and the cost's lanes.
     let mut lane_cost = job.cost.map(|sink| LaneCost::<L>::new(sink.cost));
     let mut costs = [L::splat(0.0); GROUP];
     for k in 0..=job.steps {
         if job.cancel.polled_at(k) {
-            for c in 0..chunks {
-                for l in (0..w).filter(|&l| alive[c] & (1 << l) != 0) {
-                    out.stop(c * w + l, slot, crate::Error::Cancelled);
-                }
-            }
+            out.cancel(&alive[..chunks], w, slot);
             break;
         }
         let keep = job.record.keeps(k, job.steps);
         let last = k == job.steps;
-        stage_times(tab, k, h, &mut times);
-        let times = &times[..tab.stages];
+        inputs.step(tab, k, h, last);
         // The cost's terms at this step, the same for every chunk.
         let step_cost = lane_cost.as_mut().map(|c| c.at(k, job.steps));
-        if FX && same_wind && !last {
-            winds[0].at(&wind_nodes, k, times, &mut wind);
-        }
-        if shared && !last {
-            speeds.evaluate(0, k, times);
-            if same_drive && !motor {
-                speeds.mix(&vehicles[0], drives);
-            }
-        }
         let mut any_alive = false;
         for c in 0..chunks {
             if alive[c] == 0 {
@@ -298,18 +236,9 @@ pub(super) fn task<
                 }
                 continue;
             }
-            if !shared {
-                speeds.evaluate(c, k, times);
-            }
-            if !same_drive && !motor {
-                speeds.mix(&vehicles[c], drives);
-            }
-            if FX && !same_wind {
-                winds[c].at(&wind_nodes, k, times, &mut wind);
-            }
-            let vehicle = &vehicles[c];
-            let effect = effects.get(c);
-            let (drives, wind) = (&*drives, &wind);
+            inputs.chunk(c, k);
+            let inputs = &inputs;
+            let (vehicle, effect) = (&inputs.vehicles[c], inputs.effects.get(c));
             // Rows 0..6 of the derivative of stage 1 (at x itself).
             let mut rates = [L::splat(0.0); 6];
             // Inlined, as every closure here: a closure left out of line would be compiled
@@ -326,22 +255,9 @@ pub(super) fn task<
                         (i, zi),
                         &trig,
                         effect,
-                        &drives[speeds.node(i)],
+                        inputs.commanded(i),
                         #[inline(always)]
-                        |fx, zd| {
-                            effect_drive::<L, D>(
-                                fx,
-                                vehicle,
-                                &speeds,
-                                &drives[speeds.node(i)],
-                                zi,
-                                zd,
-                                i,
-                                (12, motor_rows),
-                                with_rate,
-                                wind[i],
-                            )
-                        },
+                        |fx, zd| inputs.effect_drive(fx, c, i, zi, zd, 12),
                     );
                     if i == 0 {
                         rates.copy_from_slice(&zd[..6]);
@@ -369,7 +285,7 @@ pub(super) fn task<
                     cost.state(q_at)
                 };
                 costs[c] = costs[c] + state;
-                costs[c] = costs[c] + cost.input(speeds.commands(0));
+                costs[c] = costs[c] + cost.input(inputs.speeds.commands(0));
             }
             // The first sample is q0 itself, written by `start`.
             if keep && k > 0 {
@@ -389,16 +305,9 @@ pub(super) fn task<
         }
     }
     out.finish();
-    speeds.finish();
+    inputs.finish();
     if let Some(sink) = job.cost {
-        for c in 0..chunks {
-            let a = costs[c].to_array();
-            for l in 0..w.min(count - c * w) {
-                let local = c * w + l;
-                let ok = out.outcomes[local].is_ok();
-                sink.put(first + local, if ok { a[l] } else { f64::NAN });
-            }
-        }
+        out.put_costs(sink, first, |local| costs[local / w].to_array()[local % w]);
     }
 }
 
@@ -444,42 +353,15 @@ pub(super) fn stage_derivative<
     zd
 }
 
-/// The drive of stage `i` with the effects of docs/design.md section 7: with first-order motors
-/// (`motor_rows` of them, the state `z` holding their speeds in rows `from..`) the mixer of the
-/// motor speeds, their rates `u_dot_i = (clamp(u_cmd_i) - u_i) / tau_m` (written into rows
-/// `from..` of `z_dot`) and the rotor-drag sums, in one pass over the rotors
-/// ([`EffectLanes::motor_drive`]), else `commanded` (the mixer of the commands) and the
-/// rotor-drag sums of the commands; then the wind.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn effect_drive<L: Shuffle, const D: usize>(
-    fx: &EffectLanes<L>,
-    vehicle: &VehicleLanes<L>,
-    speeds: &TaskSpeeds<'_, L>,
-    commanded: &RotorDrive<L>,
-    z: &[L; D],
-    z_dot: &mut [L; D],
-    i: usize,
-    rows: (usize, usize),
-    with_rate: bool,
-    wind: [L; 3],
-) -> Drive<L> {
-    effect_drive_of(
-        fx,
-        vehicle,
-        #[inline(always)]
-        |r| speeds.command(i, r),
-        commanded,
-        z,
-        z_dot,
-        rows,
-        with_rate,
-        wind,
-    )
-}
-
-/// [`effect_drive`] with rotor `r`'s command at the stage given by `command(r)` (the
-/// stepper's held speeds, `stepping.rs`; a rollout's are [`TaskSpeeds::command`]).
+/// The drive of a stage with the effects of docs/design.md section 7, rotor `r`'s command at
+/// the stage given by `command(r)` (a rollout's
+/// [`TaskSpeeds::command`](super::inputs::TaskSpeeds::command), the stepper's held
+/// speeds, `stepping.rs`): with first-order motors (`motor_rows` of them, the state `z`
+/// holding their speeds in rows `from..`) the mixer of the motor speeds, their rates `u_dot_i
+/// = (clamp(u_cmd_i) - u_i) / tau_m` (written into rows `from..` of `z_dot`) and the
+/// rotor-drag sums, in one pass over the rotors ([`EffectLanes::motor_drive`]), else
+/// `commanded` (the mixer of the commands) and the rotor-drag sums of the commands; then the
+/// wind.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn effect_drive_of<L: Shuffle, const D: usize>(
@@ -732,6 +614,31 @@ impl<'a> TaskOutput<'a> {
             self.staging.push::<L>(self.samples, local, o, row);
         } else {
             self.samples[o..o + 12].copy_from_slice(row);
+        }
+    }
+
+    /// Every lane still running (bit `l` of `alive[c]`: lane `l` of chunk `c`, `w` lanes a
+    /// chunk) stopped, cancelled, at sample `slot`.
+    pub(super) fn cancel(&mut self, alive: &[u32], w: usize, slot: usize) {
+        for (c, &bits) in alive.iter().enumerate() {
+            for l in (0..w).filter(|&l| bits & (1 << l) != 0) {
+                self.stop(c * w + l, slot, crate::Error::Cancelled);
+            }
+        }
+    }
+
+    /// Each of the task's trajectories' cost (`cost(local)` of the task's trajectory `local`,
+    /// the job's `first + local`) given to `sink`, NaN for a trajectory that failed.
+    pub(super) fn put_costs(&self, sink: &CostSink<'_>, first: usize, cost: impl Fn(usize) -> f64) {
+        for (local, outcome) in self.outcomes.iter().enumerate() {
+            sink.put(
+                first + local,
+                if outcome.is_ok() {
+                    cost(local)
+                } else {
+                    f64::NAN
+                },
+            );
         }
     }
 
