@@ -64,10 +64,12 @@ def test_kernel_dispatch() -> None:
     assert fr.Simulator(PAPER).kernel == fr.Simulator(PAPER, kernel="auto").kernel == fastest
     flags = _cpu_flags()
     if flags is not None:
-        # AVX2 needs AVX2 and FMA; AVX-512 at least the foundation instructions.
-        assert ("avx2" in supported) == ({"avx2", "fma"} <= flags)
-        if "avx512f" not in flags:
-            assert "avx512" not in supported
+        # Each kernel runs exactly where the CPU has every feature it is compiled with
+        # (crates/dynamics/src/lanes.rs): a kernel offered on a CPU without one of them would
+        # die of an illegal instruction.
+        avx2 = {"avx2", "avx", "fma", "bmi1", "bmi2", "popcnt"}
+        assert ("avx2" in supported) == (avx2 <= flags)
+        assert ("avx512" in supported) == ({"avx512f", "avx512dq", "avx512vl"} | avx2 <= flags)
     with pytest.raises(ValueError, match="kernel"):
         fr.Simulator(PAPER, kernel="sse9")
 

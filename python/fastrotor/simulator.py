@@ -395,7 +395,8 @@ class Simulator:
         large ``record_every`` a rollout's memory is O(B) whatever the number of steps (use a
         :class:`Sinusoid` or a shared (N, n_rotors) array for the inputs).
     kernel : the integration engine, one of ``KERNELS``: ``"auto"`` (default: ``"avx512"``
-        where the CPU has AVX-512, else ``"avx2"`` with AVX2 + FMA, else ``"reference"``),
+        where the CPU has AVX-512 F, DQ and VL, else ``"avx2"`` with AVX2 + FMA, else
+        ``"reference"``; both fast kernels also need AVX, BMI1, BMI2 and POPCNT),
         ``"reference"`` (the scalar reference path of the Rust models), ``"avx2"`` /
         ``"avx512"`` (4 / 8 trajectories per vector instruction). The fast kernels agree with
         the reference to rounding (a few ulp per step) and with each other bit for bit; the

@@ -229,9 +229,34 @@ impl Lane for f64 {
     }
 }
 
+/// A CPU feature's `#[target_feature]` name and its run-time test.
+#[cfg(target_arch = "x86_64")]
+pub(crate) type Feature = (&'static str, fn() -> bool);
+
+/// The [`Feature`]s of a list of `#[target_feature]` names.
+#[cfg(target_arch = "x86_64")]
+macro_rules! features {
+    ($($f:tt),+) => {
+        [$(($f, (|| std::arch::is_x86_feature_detected!($f)) as fn() -> bool)),+]
+    };
+}
+
+/// Every feature the functions compiled for [`F64x8`] enable: each such function's
+/// `#[target_feature]` enables exactly these, in this order, comma-separated (a test reads the
+/// sources), and [`F64x8::supported`] tests each of them, so that no kernel runs on a CPU that
+/// lacks an instruction it was compiled with (an AVX-512F CPU without DQ or VL, say).
+#[cfg(target_arch = "x86_64")]
+pub(crate) const AVX512_FEATURES: [Feature; 9] =
+    features!("avx512f", "avx512dq", "avx512vl", "avx2", "avx", "fma", "bmi1", "bmi2", "popcnt");
+
+/// As [`AVX512_FEATURES`] for [`F64x4`].
+#[cfg(target_arch = "x86_64")]
+pub(crate) const AVX2_FEATURES: [Feature; 6] =
+    features!("avx2", "avx", "fma", "bmi1", "bmi2", "popcnt");
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{Lane, Shuffle};
+    use super::{Lane, Shuffle, AVX2_FEATURES, AVX512_FEATURES};
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -338,7 +363,7 @@ mod x86 {
     impl Lane for F64x8 {
         const W: usize = 8;
         fn supported() -> bool {
-            is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma")
+            AVX512_FEATURES.iter().all(|(_, detected)| detected())
         }
         #[inline(always)]
         fn splat(x: f64) -> Self {
@@ -502,7 +527,7 @@ mod x86 {
     impl Lane for F64x4 {
         const W: usize = 4;
         fn supported() -> bool {
-            is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")
+            AVX2_FEATURES.iter().all(|(_, detected)| detected())
         }
         #[inline(always)]
         fn splat(x: f64) -> Self {
@@ -750,6 +775,45 @@ fn libm_lanes<L: Lane>(x: L, sin: L, cos: L, small: u32) -> (L, L) {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
+
+    /// Every `#[target_feature]` in the crate's sources enables exactly the features of
+    /// [`AVX512_FEATURES`] or of [`AVX2_FEATURES`], which `supported` tests at run time: a
+    /// feature added to a kernel but not to its list (so never tested) fails here.
+    #[test]
+    fn every_target_feature_is_one_that_supported_tests() {
+        let join = |f: &[Feature]| f.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(",");
+        let (avx512, avx2) = (join(&AVX512_FEATURES), join(&AVX2_FEATURES));
+        let mut files = vec![std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/src"
+        ))];
+        let (mut seen, mut bad) = (0, Vec::new());
+        while let Some(path) = files.pop() {
+            if path.is_dir() {
+                files.extend(std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().path()));
+                continue;
+            }
+            if path.extension().is_none_or(|e| e != "rs") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            let needle = concat!("#[target_feature", "(enable = \"");
+            for (at, _) in text.match_indices(needle) {
+                let rest = &text[at + needle.len()..];
+                let list = &rest[..rest.find('"').unwrap()];
+                seen += 1;
+                if list != avx512 && list != avx2 {
+                    bad.push(format!("{}: {list}", path.display()));
+                }
+            }
+        }
+        assert!(seen >= 16, "found only {seen} #[target_feature]s");
+        assert!(bad.is_empty(), "features no `supported` tests: {bad:?}");
+        // And the vector types ask for all of theirs.
+        let all = |f: &[Feature]| f.iter().all(|(_, d)| d());
+        assert_eq!(F64x8::supported(), all(&AVX512_FEATURES));
+        assert_eq!(F64x4::supported(), all(&AVX2_FEATURES));
+    }
 
     /// `from_rows4` and `to_rows12` move every value to its lane and row and nothing else: the
     /// vector types' transposes against the definitions, each value distinct (a wrong row,

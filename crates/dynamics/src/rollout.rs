@@ -171,10 +171,12 @@ pub enum Kernel {
     Auto,
     /// The scalar reference path through `models/*.rs`.
     Reference,
-    /// 4 trajectories per AVX2 + FMA instruction (x86-64).
+    /// 4 trajectories per AVX2 + FMA instruction (x86-64; needs AVX2, AVX, FMA, BMI1, BMI2 and
+    /// POPCNT: `lanes::AVX2_FEATURES`).
     Avx2,
-    /// 8 trajectories per AVX-512 instruction (x86-64); batches of at most 4 run on the AVX2
-    /// kernel (lower latency, same bits).
+    /// 8 trajectories per AVX-512 instruction (x86-64; needs AVX-512 F, DQ and VL and the AVX2
+    /// kernel's: `lanes::AVX512_FEATURES`); batches of at most 4 run on the AVX2 kernel (lower
+    /// latency, same bits).
     Avx512,
 }
 
