@@ -61,6 +61,12 @@ def u_inside_out():
     return lambda: SIM.rollout(np.zeros((2, 12)), u, out=buf)
 
 
+def session():
+    from fastrotor import control as ct
+
+    return fr.ClosedLoop(PAPER).session(np.zeros(12), ct.Hover(), ct.Gains.triple_pole(), steps=20)
+
+
 def batch_u_with_bad_drone():
     u = np.full((3, 5, 4), 476.0)
     u[2, 3, 1] = -1.0
@@ -260,6 +266,12 @@ CASES = [
     ("duration negative", lambda: SIM.steps_for(-1.0), ValueError, ["duration"]),
     ("times negative", lambda: SIM.times(-1), ValueError, ["steps"]),
     ("u is a view of out", u_inside_out(), ValueError, ["out", "in use"]),
+    # Found by tests/test_fuzz_api.py's strategies at 200 examples (session 14): numpy's own
+    # messages, which named no argument.
+    ("spins a 0-d array", lambda: fr.layout("quad_x", 0.2, np.array(0.0)), TypeError, ["spins", "array(0.)"]),
+    ("session q empty 2-D", lambda: session().update(np.zeros((0, 0))), ValueError, ["q", "(12,)", "(0, 0)"]),
+    ("session q of 13", lambda: session().update(np.zeros(13)), ValueError, ["q", "(12,)", "(13,)"]),
+    ("session q of strings", lambda: session().update(["a"] * 12), TypeError, ["q", "real numbers"]),
 ]
 
 

@@ -409,7 +409,12 @@ def layout(kind: str, arm_length: float, spins: Sequence[int] | None = None) -> 
     arm = _checks.real("arm_length", arm_length)
     given: list[float] | None = None
     if spins is not None:
-        if isinstance(spins, (str, bytes)) or not isinstance(spins, Iterable):
+        if (
+            isinstance(spins, (str, bytes))
+            or not isinstance(spins, Iterable)
+            or (isinstance(spins, np.ndarray) and spins.ndim == 0)
+        ):
+            # (A 0-d array is Iterable to `isinstance` but cannot be iterated.)
             raise TypeError(f"spins must be a sequence of +1 and -1, got {type(spins).__name__} {spins!r}")
         given = []
         for i, s in enumerate(spins):

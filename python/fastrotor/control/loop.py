@@ -679,7 +679,10 @@ class ControlSession:
 
     def update(self, q: Any) -> np.ndarray:
         """Rotor speeds (n_rotors,) rad/s for the plant state ``q`` (12,) at :attr:`time`."""
-        return self._inner.update(np.ascontiguousarray(q, dtype=np.float64))
+        x = _checks.floats("q", q, copy=False)
+        if x.shape != (12,):
+            raise _checks.shape_error("q", "(12,)", x)
+        return self._inner.update(x)
 
     def fail_non_finite(self, time: float) -> None:
         """Mark the trajectory failed (non-finite) at ``time`` s, e.g. when the plant broke."""
