@@ -67,6 +67,12 @@ def session():
     return fr.ClosedLoop(PAPER).session(np.zeros(12), ct.Hover(), ct.Gains.triple_pole(), steps=20)
 
 
+def mppi(horizon=4, **kw):
+    from fastrotor import control as ct
+
+    return ct.MPPI(SIM, horizon, 8, fr.QuadraticCost(np.ones(12), np.ones(4), np.zeros(12)), **kw)
+
+
 def batch_u_with_bad_drone():
     u = np.full((3, 5, 4), 476.0)
     u[2, 3, 1] = -1.0
@@ -271,6 +277,9 @@ CASES = [
     ("spins a 0-d array", lambda: fr.layout("quad_x", 0.2, np.array(0.0)), TypeError, ["spins", "array(0.)"]),
     ("session q empty 2-D", lambda: session().update(np.zeros((0, 0))), ValueError, ["q", "(12,)", "(0, 0)"]),
     ("session q of 13", lambda: session().update(np.zeros(13)), ValueError, ["q", "(12,)", "(13,)"]),
+    ("mppi seed negative", lambda: mppi(seed=-97), ValueError, ["seed", "-97"]),
+    ("mppi seed float", lambda: mppi(seed=1.5), TypeError, ["seed", "1.5"]),
+    ("mppi horizon beyond memory", lambda: mppi(horizon=10**15), ValueError, ["horizon", "memory"]),
     ("session q of strings", lambda: session().update(["a"] * 12), TypeError, ["q", "real numbers"]),
 ]
 

@@ -1,4 +1,5 @@
-"""Property-based fuzzing of the public Python API (issue 15).
+"""Property-based fuzzing of the public Python API (issue 15; since session 14 also the
+model-based control API of issue 13: Jacobians, trim, LQR, cost rollouts, MPPI, the stepper).
 
 Hypothesis draws batches of calls to the library's constructors, methods and functions with
 adversarial arguments: arrays of every shape, dtype and memory layout (Fortran order, strided,
@@ -57,6 +58,8 @@ from fastrotor.simulator import VehicleBatch
 
 V = fr.Vehicle.preset("paper")
 G = ct.Gains.triple_pole()
+HOVER = np.full(4, V.hover_speed)
+COST = fr.QuadraticCost(np.ones(12), np.full(4, 1e-6), np.zeros(12))
 
 
 def materialize(v):
@@ -132,6 +135,14 @@ TARGETS = {
     "Vehicle.preset": lambda name: fr.Vehicle.preset(name).hover_speed,
     "VehicleBatch.stack": lambda vehicles: VehicleBatch.stack(vehicles).size,
     "echo": lambda value: value,
+    "jacobian": lambda q, u, model, **kw: sim(model=model).jacobian(q, u, **kw),
+    "step_jacobian": lambda q, u, scheme, **kw: sim(scheme=scheme).step_jacobian(q, u, **kw),
+    "trim": lambda **kw: (lambda t: [t.q, t.rotor_speeds])(fr.trim(V, **kw)),
+    "lqr": lambda Q, R, dt=None: ct.lqr(sim(), np.zeros(12), HOVER, Q, R, dt=dt),
+    "cost_rollout": lambda u, Q, R, reference, **kw: sim().rollout(
+        np.zeros((2, 12)), u, cost=fr.QuadraticCost(Q, R, reference, **kw)),
+    "MPPI.step": lambda q, horizon=4, samples=8, **kw: ct.MPPI(sim(), horizon, samples, COST, **kw).step(q),
+    "Stepper.step": lambda q0, u, steps=1: (lambda s: (s.step(u, steps), s.q)[1])(sim().stepper(q0)),
     "ClosedLoop.margin": lambda **kw: fr.ClosedLoop(V).margin(np.zeros(12), ct.Hover(), G, steps=20, max_scale=8.0, **kw).margin,
 }
 
@@ -343,6 +354,77 @@ CONTROL_CASES = st.one_of(
 )
 
 
+MODEL_BASED_CASES = st.one_of(
+    st.tuples(
+        st.just("jacobian"),
+        st.fixed_dictionaries(
+            {
+                "q": st.one_of(arrays((12,)), arrays((2, 12))),
+                "u": st.one_of(arrays((4,)), arrays((2, 4))),
+                "model": models,
+            },
+            optional={"rotor_speeds": arrays((4,)), "wind": arrays((3,))},
+        ),
+    ),
+    st.tuples(
+        st.just("step_jacobian"),
+        st.fixed_dictionaries(
+            {"q": arrays((12,)), "u": arrays((4,)), "scheme": st.sampled_from(["ode1", "ode4", "ode5"])},
+            optional={"wind": arrays((3,))},
+        ),
+    ),
+    case(
+        "trim",
+        velocity=arrays((3,)),
+        yaw_rate=nasty_scalars,
+        model=st.sampled_from(["ne", "el", "rel", "ne-quat", "x", 3]),
+        wind=arrays((3,)),
+    ),
+    st.tuples(
+        st.just("lqr"),
+        st.fixed_dictionaries(
+            {"Q": st.one_of(arrays((12, 12)), arrays((12,))), "R": st.one_of(arrays((4, 4)), arrays((4,)))},
+            optional={"dt": nasty_scalars},
+        ),
+    ),
+    st.tuples(
+        st.just("cost_rollout"),
+        st.fixed_dictionaries(
+            {
+                "u": st.one_of(arrays((2, 5, 4)), arrays((5, 4))),
+                "Q": st.one_of(arrays((12,)), arrays((12, 12))),
+                "R": st.one_of(arrays((4,)), arrays((4, 4))),
+                "reference": st.one_of(arrays((12,)), arrays((6, 12))),
+            },
+            optional={"u_ref": arrays((4,)), "Q_final": arrays((12,))},
+        ),
+    ),
+    st.tuples(
+        st.just("MPPI.step"),
+        st.fixed_dictionaries(
+            {"q": arrays((12,))},
+            optional={
+                "horizon": st.one_of(st.integers(-1, 6), nasty_scalars),
+                "samples": st.one_of(st.integers(-1, 40), nasty_scalars),
+                "sigma": st.one_of(arrays(()), arrays((4,))),
+                "temperature": nasty_scalars,
+                "u_min": arrays((4,)),
+                "u_max": arrays((4,)),
+                "seed": st.one_of(st.integers(-1, 2**64), nasty_scalars),
+                "threads": st.one_of(st.integers(-1, 3), nasty_scalars),
+            },
+        ),
+    ),
+    st.tuples(
+        st.just("Stepper.step"),
+        st.fixed_dictionaries(
+            {"q0": st.one_of(arrays((12,)), arrays((3, 12))), "u": st.one_of(arrays((4,)), arrays((3, 4)))},
+            optional={"steps": steps},
+        ),
+    ),
+)
+
+
 def run_batch(cases: list[tuple[str, dict[str, Any]]]) -> None:
     try:
         proc = subprocess.run(
@@ -390,6 +472,13 @@ def test_fuzz_kinematics_and_metrics(cases):
 @FUZZ
 @given(st.lists(CONTROL_CASES, min_size=BATCH, max_size=BATCH))
 def test_fuzz_references_and_closed_loops(cases):
+    run_batch(cases)
+
+
+@seed(15)
+@FUZZ
+@given(st.lists(MODEL_BASED_CASES, min_size=BATCH, max_size=BATCH))
+def test_fuzz_jacobians_trim_lqr_costs_mppi_stepper(cases):
     run_batch(cases)
 
 

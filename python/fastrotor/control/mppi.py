@@ -24,6 +24,7 @@ in ``J`` (``R`` on ``u - u_ref``), as in most quadrotor MPPI implementations.
 
 from __future__ import annotations
 
+import numbers
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
@@ -104,6 +105,13 @@ class MPPI:
 
     def reset(self, seed: int | None = None) -> None:
         """Start again from a hover plan, with the noise generators seeded by ``seed``."""
+        if seed is not None:
+            # Any int >= 0 (NumPy's SeedSequence takes integers of any size).
+            if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+                raise TypeError(f"seed must be None or an int >= 0, got {type(seed).__name__} {seed!r}")
+            if seed < 0:
+                raise ValueError(f"seed must be None or an int >= 0, got {_checks.number(seed)}")
+            seed = int(seed)
         K, H, n = self.samples, self.horizon, self.n
         streams = min(self.NOISE_STREAMS, K)
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(streams)]
@@ -114,7 +122,13 @@ class MPPI:
         # noise drawn into it, scaled, shifted by the plan, clipped), and the weighted mean
         # (H, n) they make, the next step's plan before its shift. The shift is not a copy:
         # the next step adds ``mean[1:]`` to the first H - 1 rows and ``mean[-1]`` to the last.
-        self._v = np.empty((K, H, n))
+        try:
+            self._v = np.empty((K, H, n))
+        except (MemoryError, ValueError):  # ValueError: more bytes than an array can hold
+            raise ValueError(
+                f"samples x horizon sequences of {n} rotor speeds must fit in memory, got samples = "
+                f"{_checks.number(K)} and horizon = {_checks.number(H)}"
+            ) from None
         self._blocks = [self._v[a:b] for a, b in zip(edges[:-1], edges[1:])]
         self._mean = np.tile(self._hover, (H, 1))
         self._shifted = False
