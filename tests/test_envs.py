@@ -131,6 +131,19 @@ def test_bad_arguments_are_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="actions"):
         env.step(np.zeros((3, 4)))
+    # Found by tests/test_fuzz_api.py (session 14): Gymnasium's own `Error` for a seed, and a
+    # single env's action reshaped whatever its shape.
+    for make in (lambda: envs.HoverVectorEnv(2), envs.TrackEnv):
+        with pytest.raises(TypeError, match="seed must be None or an int >= 0, got float 0.0"):
+            make().reset(seed=0.0)
+        with pytest.raises(ValueError, match="seed must be None or an int >= 0, got -1"):
+            make().reset(seed=-1)
+    single = envs.TrackEnv()
+    single.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must have shape \(4,\), got shape \(2, 2\)"):
+        single.step(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="action must be an array of numbers"):
+        single.step("fast")
 
 
 CRAZYFLIE = fr.Vehicle.preset("crazyflie")  # first-order motors and drag

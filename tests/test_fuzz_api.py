@@ -96,6 +96,22 @@ def sim(**kw):
     return fr.Simulator(V, **kw)
 
 
+def vector_env(name, actions, seed, kw):
+    from fastrotor import envs
+
+    env = getattr(envs, name)(**kw)
+    env.reset(seed=seed)
+    return [env.step(actions)[:4] for _ in range(3)]
+
+
+def single_env(action, seed, kw):
+    from fastrotor import envs
+
+    env = envs.TrackEnv(**kw)
+    env.reset(seed=seed)
+    return [env.step(action)[:4] for _ in range(3)]
+
+
 TARGETS = {
     "Vehicle": lambda **kw: fr.Vehicle(**{
         "mass": 1.0, "inertia": [0.01, 0.01, 0.02], "rotors": fr.layout("quad_x", 0.2),
@@ -143,6 +159,8 @@ TARGETS = {
         np.zeros((2, 12)), u, cost=fr.QuadraticCost(Q, R, reference, **kw)),
     "MPPI.step": lambda q, horizon=4, samples=8, **kw: ct.MPPI(sim(), horizon, samples, COST, **kw).step(q),
     "Stepper.step": lambda q0, u, steps=1: (lambda s: (s.step(u, steps), s.q)[1])(sim().stepper(q0)),
+    "HoverVectorEnv": lambda actions, seed=0, **kw: vector_env("HoverVectorEnv", actions, seed, kw),
+    "TrackEnv": lambda action, seed=0, **kw: single_env(action, seed, kw),
     "ClosedLoop.margin": lambda **kw: fr.ClosedLoop(V).margin(np.zeros(12), ct.Hover(), G, steps=20, max_scale=8.0, **kw).margin,
 }
 
@@ -425,6 +443,29 @@ MODEL_BASED_CASES = st.one_of(
 )
 
 
+ENV_OPTIONS = {
+    "dt": nasty_scalars,
+    "control_every": st.one_of(st.integers(-1, 3), nasty_scalars),
+    "action_mode": st.sampled_from(["rotor_speeds", "normalized", "thrust_rates", "ctbr", "x"]),
+    "max_episode_steps": st.one_of(st.integers(-1, 3), nasty_scalars),
+    "randomize": st.sampled_from([None, {"mass": 0.1}, {"mass": 2.0}, {"x": 0.1}, {"mass": np.nan}, []]),
+    "box": nasty_scalars,
+    "max_tilt": nasty_scalars,
+    "model": st.sampled_from(["ne", "ne-quat", "rel", "x"]),
+    "seed": st.one_of(st.integers(-1, 2**64), nasty_scalars),
+}
+ENV_CASES = st.one_of(
+    st.tuples(
+        st.just("HoverVectorEnv"),
+        st.fixed_dictionaries(
+            {"actions": st.one_of(arrays((2, 4)), arrays((4,)))},
+            optional={"num_envs": st.sampled_from([2, 1, 0, -1, 2.0, None]), **ENV_OPTIONS},
+        ),
+    ),
+    st.tuples(st.just("TrackEnv"), st.fixed_dictionaries({"action": arrays((4,))}, optional=ENV_OPTIONS)),
+)
+
+
 def run_batch(cases: list[tuple[str, dict[str, Any]]]) -> None:
     try:
         proc = subprocess.run(
@@ -479,6 +520,14 @@ def test_fuzz_references_and_closed_loops(cases):
 @FUZZ
 @given(st.lists(MODEL_BASED_CASES, min_size=BATCH, max_size=BATCH))
 def test_fuzz_jacobians_trim_lqr_costs_mppi_stepper(cases):
+    run_batch(cases)
+
+
+@seed(15)
+@FUZZ
+@given(st.lists(ENV_CASES, min_size=BATCH, max_size=BATCH))
+def test_fuzz_gymnasium_environments(cases):
+    pytest.importorskip("gymnasium")
     run_batch(cases)
 
 

@@ -324,6 +324,18 @@ def _spaces(engine: _Engine) -> tuple[spaces.Box, spaces.Box]:
     return obs, act
 
 
+def _seed(seed: Any) -> int | None:
+    """``seed`` when it is None or an int >= 0 (what Gymnasium's seeding takes), else a
+    ``TypeError`` / ``ValueError`` naming it (not ``gymnasium.error.Error``)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be None or an int >= 0, got {type(seed).__name__} {seed!r}")
+    if seed < 0:
+        raise ValueError(f"seed must be None or an int >= 0, got {seed}")
+    return int(seed)
+
+
 class _QuadVectorEnv(VectorEnv):
     """The vector environment of one task (see the module docs); autoreset in Gymnasium 1.x's
     next-step mode: the step after an episode ends resets that environment, ignores its
@@ -373,6 +385,7 @@ class _QuadVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         if isinstance(seed, list):
             raise ValueError("seed must be an int or None (one generator serves every environment)")
+        seed = _seed(seed)
         if seed is not None:
             self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
         self.engine.reset(np.ones(self.num_envs, dtype=bool), self.np_random)
@@ -434,13 +447,19 @@ class _QuadEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
+        super().reset(seed=_seed(seed))
         self.engine.reset(np.ones(1, dtype=bool), self.np_random)
         obs = self.engine.observe()
         return obs[0], {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        self.engine.advance(np.asarray(action, dtype=np.float64).reshape(1, -1))
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action must be an array of numbers, got {type(action).__name__}: {err}") from None
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got shape {a.shape}")
+        self.engine.advance(a.reshape(1, -1))
         obs = self.engine.observe()
         reward, terminated, truncated = self.engine.outcome()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), {}
