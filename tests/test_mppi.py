@@ -4,6 +4,8 @@ offset in place), its commands stay in the speed limits, and a seed reproduces t
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -77,6 +79,32 @@ def test_mppi_is_reproducible_with_a_seed_and_checks_input():
         fr.control.MPPI(sim, 5, 10, "cost")  # type: ignore[arg-type,unused-ignore]
     with pytest.raises(ValueError, match="q"):
         fr.control.MPPI(sim, 5, 10, cost).step(np.zeros(11))
+    # Twelve numbers in another shape are refused, not flattened.
+    with pytest.raises(ValueError, match=r"q must be a finite state of shape \(12,\), got shape \(3, 4\)"):
+        fr.control.MPPI(sim, 5, 10, cost).step(np.zeros((3, 4)))
+
+
+def test_steps_from_two_threads_serialize():
+    """Each step runs whole under the controller's lock: from the same state, 2 x 6 steps from
+    two threads leave exactly the plan, noise streams and costs of 12 steps from one."""
+    q = np.zeros(12)
+    q[0] = 0.2
+    shared, alone = _mppi(seed=3, samples=64), _mppi(seed=3, samples=64)
+
+    def work() -> None:
+        for _ in range(6):
+            shared.step(q)
+
+    threads = [threading.Thread(target=work) for _ in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for _ in range(12):
+        alone.step(q)
+    np.testing.assert_array_equal(shared.plan, alone.plan)
+    np.testing.assert_array_equal(shared.last_costs, alone.last_costs)
+    np.testing.assert_array_equal(shared.step(q), alone.step(q))
 
 
 def test_the_warm_start_is_the_last_mean_shifted_by_one_step():

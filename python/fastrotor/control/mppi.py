@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numbers
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
@@ -94,6 +95,10 @@ class MPPI:
             raise ValueError(f"need 0 <= u_min < u_max, finite (rad/s), got {self.u_min} and {self.u_max}")
         self.threads = threads
         self._pool: ThreadPoolExecutor | None = None
+        # Held through every reset and step: calls from several threads run one after the
+        # other (each step reads and rewrites the plan and the noise buffers), so that they
+        # give what the same calls would in some sequential order.
+        self._lock = threading.Lock()
         self._hover = np.clip(np.full(n, hover), self.u_min, self.u_max)
         self.reset(seed)
 
@@ -105,6 +110,10 @@ class MPPI:
 
     def reset(self, seed: int | None = None) -> None:
         """Start again from a hover plan, with the noise generators seeded by ``seed``."""
+        with self._lock:
+            self._reset(seed)
+
+    def _reset(self, seed: int | None) -> None:
         if seed is not None:
             # Any int >= 0 (NumPy's SeedSequence takes integers of any size).
             if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
@@ -139,18 +148,25 @@ class MPPI:
     @property
     def plan(self) -> np.ndarray:
         """The current plan (horizon, n): the warm start of the next step (a new array)."""
-        if not self._shifted:
-            return self._mean.copy()
-        return np.concatenate([self._mean[1:], self._mean[-1:]], axis=0)
+        with self._lock:
+            if not self._shifted:
+                return self._mean.copy()
+            return np.concatenate([self._mean[1:], self._mean[-1:]], axis=0)
 
     def step(self, q: Any, reference: Any = None) -> np.ndarray:
         """The command (n,) rad/s for the next step from state ``q`` (12,); ``reference``: the
         cost's reference over the horizon from now, (horizon + 1, 12) or (12,) (default the
         cost's own)."""
-        x = _checks.floats("q", q).reshape(-1)
+        x = _checks.floats("q", q)
         if x.shape != (12,) or not np.isfinite(x).all():
-            raise ValueError(f"q must be a finite (12,) state, got shape {np.shape(q)}")
+            raise ValueError(
+                f"q must be a finite state of shape (12,), got shape {x.shape}{'' if x.shape != (12,) else f': {x}'}"
+            )
         cost = self.cost if reference is None else self.cost.with_reference(reference)
+        with self._lock:
+            return self._step(x, cost)
+
+    def _step(self, x: np.ndarray, cost: QuadraticCost) -> np.ndarray:
         v, mean = self._v, self._mean
         assert self._pool is not None  # made by reset
         for done in self._pool.map(lambda job: job[0].standard_normal(out=job[1]), zip(self._rngs, self._blocks)):
