@@ -144,6 +144,10 @@ def test_bad_input_names_the_argument():
         stepper.step(np.full((2, 4), HOVER), 1.5)
     with pytest.raises((ValueError, TypeError), match="steps"):
         stepper.step(np.full((2, 4), HOVER), -1)
+    # The same with u a list (the converting path; found by tests/test_fuzz_api.py, session 14:
+    # the core's OverflowError escaped it).
+    with pytest.raises(ValueError, match="steps must be an int >= 0, got -1"):
+        stepper.step([[HOVER] * 4] * 2, -1)
     with pytest.raises(ValueError, match="out"):
         stepper.step(np.full((2, 4), HOVER), out=np.empty((3, 12)))
     with pytest.raises(ValueError, match="out"):

@@ -106,8 +106,9 @@ class Stepper:
         except TypeError:
             # Not a float64 array (a list, float32, ...), or a bad steps / out: convert and
             # check, then call again (the error, if any, names the argument).
-            if isinstance(steps, bool) or not isinstance(steps, int):
-                _checks.integer("steps", steps, minimum=0)
+            # (steps checked here too: an OverflowError of the call below would escape the
+            # handler beside this one.)
+            steps = _checks.integer("steps", steps, minimum=0)
             if out is not None:
                 _check_out(out)
             speeds = _checks.floats("u", u)
