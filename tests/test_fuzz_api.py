@@ -1,5 +1,6 @@
 """Property-based fuzzing of the public Python API (issue 15; since session 14 also the
-model-based control API of issue 13: Jacobians, trim, LQR, cost rollouts, MPPI, the stepper).
+model-based control API of issue 13: Jacobians, trim, LQR, cost rollouts, MPPI, the stepper;
+the Gymnasium environments and in-process sweeps).
 
 Hypothesis draws batches of calls to the library's constructors, methods and functions with
 adversarial arguments: arrays of every shape, dtype and memory layout (Fortran order, strided,
@@ -112,6 +113,23 @@ def single_env(action, seed, kw):
     return [env.step(action)[:4] for _ in range(3)]
 
 
+def open_loop_sweep(axes, kw):
+    import fastrotor.sweep as sw
+
+    steps = kw.pop("steps", 5)
+    reduce = {"final": sw.Final(), "extrema": sw.Extrema(), "bad": "final"}[kw.pop("reduce", "final")]
+    run = sw.OpenLoopRun(V, fr.Sinusoid.paper(), steps=steps)
+    ds = sw.sweep(run, axes, reduce=reduce, **kw)
+    # Failed points are NaN by design: the result is the status codes (finite ints) and shape.
+    return np.asarray(ds["status"])
+
+
+def sample_of(n, dist, lo, hi):
+    import fastrotor.sweep as sw
+
+    return sw.sample(n, {"mass": getattr(sw, dist)(lo, hi)})
+
+
 TARGETS = {
     "Vehicle": lambda **kw: fr.Vehicle(**{
         "mass": 1.0, "inertia": [0.01, 0.01, 0.02], "rotors": fr.layout("quad_x", 0.2),
@@ -161,6 +179,8 @@ TARGETS = {
     "Stepper.step": lambda q0, u, steps=1: (lambda s: (s.step(u, steps), s.q)[1])(sim().stepper(q0)),
     "HoverVectorEnv": lambda actions, seed=0, **kw: vector_env("HoverVectorEnv", actions, seed, kw),
     "TrackEnv": lambda action, seed=0, **kw: single_env(action, seed, kw),
+    "sweep": lambda axes, **kw: open_loop_sweep(axes, kw),
+    "sweep.sample": lambda n, dist, lo, hi, **kw: open_loop_sweep(sample_of(n, dist, lo, hi), kw),
     "ClosedLoop.margin": lambda **kw: fr.ClosedLoop(V).margin(np.zeros(12), ct.Hover(), G, steps=20, max_scale=8.0, **kw).margin,
 }
 
@@ -466,6 +486,50 @@ ENV_CASES = st.one_of(
 )
 
 
+AXIS_NAMES = st.sampled_from(
+    [
+        "mass",
+        "inertia.xy",
+        "rotors.0.spin",
+        "rotors.9.x",
+        "q0.eta2",
+        "u.offset.1",
+        "u.add",
+        "gains.position.kp",
+        "x",
+        "",
+    ]
+)
+SWEEP_OPTIONS = {
+    "reduce": st.sampled_from(["final", "extrema", "bad"]),
+    "chunk": st.one_of(st.integers(-1, 5), nasty_scalars),
+    "seed": st.one_of(st.integers(-1, 2**64), nasty_scalars),
+    "threads": st.one_of(st.integers(-1, 3), nasty_scalars),
+    "steps": st.one_of(st.integers(-1, 8), st.sampled_from([2**62, None, 2.0])),
+}
+SWEEP_CASES = st.one_of(
+    st.tuples(
+        st.just("sweep"),
+        st.fixed_dictionaries(
+            {"axes": st.dictionaries(AXIS_NAMES, st.one_of(arrays((3,)), arrays((2, 2)), nasty_scalars), max_size=2)},
+            optional=SWEEP_OPTIONS,
+        ),
+    ),
+    st.tuples(
+        st.just("sweep.sample"),
+        st.fixed_dictionaries(
+            {
+                "n": st.one_of(st.integers(-1, 6), nasty_scalars),
+                "dist": st.sampled_from(["Uniform", "LogUniform", "Normal"]),
+                "lo": nasty_scalars,
+                "hi": nasty_scalars,
+            },
+            optional=SWEEP_OPTIONS,
+        ),
+    ),
+)
+
+
 def run_batch(cases: list[tuple[str, dict[str, Any]]]) -> None:
     try:
         proc = subprocess.run(
@@ -528,6 +592,14 @@ def test_fuzz_jacobians_trim_lqr_costs_mppi_stepper(cases):
 @given(st.lists(ENV_CASES, min_size=BATCH, max_size=BATCH))
 def test_fuzz_gymnasium_environments(cases):
     pytest.importorskip("gymnasium")
+    run_batch(cases)
+
+
+@seed(15)
+@FUZZ
+@given(st.lists(SWEEP_CASES, min_size=BATCH, max_size=BATCH))
+def test_fuzz_sweeps(cases):
+    pytest.importorskip("xarray")
     run_batch(cases)
 
 
