@@ -158,10 +158,10 @@ class MPPI:
         cost's reference over the horizon from now, (horizon + 1, 12) or (12,) (default the
         cost's own)."""
         x = _checks.floats("q", q)
-        if x.shape != (12,) or not np.isfinite(x).all():
-            raise ValueError(
-                f"q must be a finite state of shape (12,), got shape {x.shape}{'' if x.shape != (12,) else f': {x}'}"
-            )
+        if x.shape != (12,):
+            raise ValueError(f"q must be a finite state of shape (12,), got shape {x.shape}")
+        if not np.isfinite(x).all():
+            raise ValueError(f"q must be a finite state of shape (12,), got {x}")
         cost = self.cost if reference is None else self.cost.with_reference(reference)
         with self._lock:
             return self._step(x, cost)
