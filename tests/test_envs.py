@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -102,6 +103,32 @@ def test_seeding_is_reproducible(cls):
     a, b = _rollout(cls(4, **kw), 7), _rollout(cls(4, **kw), 7)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, _rollout(cls(4, **kw), 8))
+
+
+@pytest.mark.parametrize("cls", [envs.TrackVectorEnv, envs.TrackEnv])
+def test_steps_from_two_threads_serialize(cls):
+    """Each step runs whole under the environment's lock: with the same actions, 4 x 60 steps
+    from four threads (episodes ending and resetting on the way) leave exactly the state and
+    the random stream of 240 steps from one."""
+    kw = {"randomize": {"mass": 0.2}, "max_episode_steps": 3}
+    shared, alone = (cls(**kw) if cls is envs.TrackEnv else cls(8, **kw) for _ in range(2))
+    action = np.full(shared.action_space.shape, 0.1)
+    for env in (shared, alone):
+        env.reset(seed=3)
+
+    def work() -> None:
+        for _ in range(60):
+            shared.step(action)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for _ in range(240):
+        alone.step(action)
+    np.testing.assert_array_equal(shared.step(action)[0], alone.step(action)[0])
+    np.testing.assert_array_equal(shared.np_random.random(4), alone.np_random.random(4))
 
 
 def test_domain_randomization_draws_vehicles_per_episode():

@@ -52,6 +52,7 @@ episodes (initial states, randomized vehicles, helix phases) reproducible.
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import gymnasium
@@ -379,6 +380,9 @@ class _QuadVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        # Held through every reset and step (the engine's buffers live between its calls):
+        # calls from several threads run one after the other.
+        self._lock = threading.Lock()
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
@@ -386,14 +390,19 @@ class _QuadVectorEnv(VectorEnv):
         if isinstance(seed, list):
             raise ValueError("seed must be an int or None (one generator serves every environment)")
         seed = _seed(seed)
-        if seed is not None:
-            self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
-        self.engine.reset(np.ones(self.num_envs, dtype=bool), self.np_random)
-        self._autoreset[:] = False
-        obs = self.engine.observe()
+        with self._lock:
+            if seed is not None:
+                self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
+            self.engine.reset(np.ones(self.num_envs, dtype=bool), self.np_random)
+            self._autoreset[:] = False
+            obs = self.engine.observe()
         return obs, {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        with self._lock:
+            return self._step(actions)
+
+    def _step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         e = self.engine
         e.advance(actions)
         done = self._autoreset  # replaced below, never written in place
@@ -443,13 +452,16 @@ class _QuadEnv(gymnasium.Env):
             raise TypeError(f"unexpected keyword arguments {sorted(kwargs)}")
         self.observation_space, self.action_space = _spaces(self.engine)
         self.render_mode = None
+        self._lock = threading.Lock()  # as the vector envs'
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=_seed(seed))
-        self.engine.reset(np.ones(1, dtype=bool), self.np_random)
-        obs = self.engine.observe()
+        seed = _seed(seed)
+        with self._lock:
+            super().reset(seed=seed)
+            self.engine.reset(np.ones(1, dtype=bool), self.np_random)
+            obs = self.engine.observe()
         return obs[0], {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -459,9 +471,10 @@ class _QuadEnv(gymnasium.Env):
             raise ValueError(f"action must be an array of numbers, got {type(action).__name__}: {err}") from None
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got shape {a.shape}")
-        self.engine.advance(a.reshape(1, -1))
-        obs = self.engine.observe()
-        reward, terminated, truncated = self.engine.outcome()
+        with self._lock:
+            self.engine.advance(a.reshape(1, -1))
+            obs = self.engine.observe()
+            reward, terminated, truncated = self.engine.outcome()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), {}
 
 
