@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -120,11 +120,9 @@ def test_steps_from_two_threads_serialize(cls):
         for _ in range(60):
             shared.step(action)
 
-    threads = [threading.Thread(target=work) for _ in range(4)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    with ThreadPoolExecutor(4) as pool:
+        for running in [pool.submit(work) for _ in range(4)]:
+            running.result()  # (re-raises a thread's error)
     for _ in range(240):
         alone.step(action)
     np.testing.assert_array_equal(shared.step(action)[0], alone.step(action)[0])

@@ -4,7 +4,7 @@ offset in place), its commands stay in the speed limits, and a seed reproduces t
 
 from __future__ import annotations
 
-import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -95,11 +95,9 @@ def test_steps_from_two_threads_serialize():
         for _ in range(6):
             shared.step(q)
 
-    threads = [threading.Thread(target=work) for _ in range(2)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    with ThreadPoolExecutor(2) as pool:
+        for running in [pool.submit(work) for _ in range(2)]:
+            running.result()  # (re-raises a thread's error)
     for _ in range(12):
         alone.step(q)
     np.testing.assert_array_equal(shared.plan, alone.plan)

@@ -4,7 +4,7 @@
 
 from __future__ import annotations
 
-import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -119,11 +119,9 @@ def test_two_threads_stepping_one_stepper_serialize():
         for _ in range(200):
             shared.step(u)
 
-    threads = [threading.Thread(target=work) for _ in range(2)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    with ThreadPoolExecutor(2) as pool:
+        for running in [pool.submit(work) for _ in range(2)]:
+            running.result()  # (re-raises a thread's error)
     alone = sim.stepper(q0)
     alone.step(u, 400)
     np.testing.assert_array_equal(shared.q, alone.q)
