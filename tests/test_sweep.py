@@ -349,6 +349,29 @@ def test_bad_arguments():
         sw.sweep(closed_run(), {"reference.radiuss": [1.0]}, reduce=sw.Stability())
     with pytest.raises(ValueError, match=r"steps must equal the number of input rows N = 5"):
         sw.OpenLoopRun(VEH, np.full((5, 4), 476.0), steps=6)
+    # More points than memory holds: named, not NumPy's MemoryError or "array is too big"
+    # (found by tests/test_fuzz_api.py, session 14).
+    with pytest.raises(ValueError, match=r"a sample's n values of each axis must fit in memory, got n = 4.6"):
+        sw.sweep(open_run(), sw.sample(2**62, {"mass": sw.Normal(1.2, 0.1)}), reduce=sw.Final())
+
+
+def test_results_beyond_memory_are_named(monkeypatch):
+    """The results' arrays are allocated when the first chunk returns: a grid whose results
+    do not fit raises a ValueError naming the points and the variable (NumPy's allocation made
+    to fail here; a grid that large would otherwise run its first chunk first)."""
+    from fastrotor.sweep import execute
+
+    class NoRoom:
+        def __getattr__(self, name):
+            return getattr(np, name)
+
+        @staticmethod
+        def empty(*args, **kwargs):
+            raise MemoryError("no room")
+
+    monkeypatch.setattr(execute, "np", NoRoom())
+    with pytest.raises(ValueError, match=r"the results of axes' 2 points must fit in memory, got final of shape"):
+        sw.sweep(open_run(), {"mass": [1.2, 1.3]}, reduce=sw.Final())
 
 
 # ------------------------------------------------------------------------- spec and CLI

@@ -281,6 +281,12 @@ class Sample:
     def draw(self, seed: int) -> dict[str, np.ndarray]:
         """The points: one Generator seeded with ``seed`` draws ``n`` values per axis, axis after
         axis in the mapping's order."""
+        try:
+            np.empty(self.n)  # (a MemoryError or "array is too big" here, not deep in a draw)
+        except (MemoryError, ValueError):
+            raise ValueError(
+                f"a sample's n values of each axis must fit in memory, got n = {_checks.number(self.n)}"
+            ) from None
         rng = np.random.default_rng(seed)
         return {name: _draw(name, d, rng, self.n) for name, d in self.dists.items()}
 

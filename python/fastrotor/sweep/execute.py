@@ -106,7 +106,14 @@ def sweep(
     def store(s: int, e: int, part: dict[str, np.ndarray]) -> None:
         for k in names:
             if k not in full:
-                full[k] = np.empty((n,) + part[k].shape[1:], dtype=part[k].dtype)
+                shape = (n,) + part[k].shape[1:]
+                try:
+                    full[k] = np.empty(shape, dtype=part[k].dtype)
+                except (MemoryError, ValueError):  # ValueError: more bytes than an array can hold
+                    raise ValueError(
+                        f"the results of axes' {n} points must fit in memory, got {k} of shape {shape} "
+                        "(fewer points, or a reduce that keeps less)"
+                    ) from None
             full[k][s:e] = part[k]
 
     if client is None:
