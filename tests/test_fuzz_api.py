@@ -97,6 +97,13 @@ def sim(**kw):
     return fr.Simulator(V, **kw)
 
 
+def summary_only(steps):
+    # record_every=None (the summary alone) for step counts that end: a summary-only run of
+    # 2**62 steps is valid and interruptible (Ctrl-C) but endless, so huge counts take the
+    # recorded path, which must refuse them at once (a record beyond memory).
+    return None if not isinstance(steps, int) or steps <= 10**5 else 1
+
+
 def vector_env(name, actions, seed, kw):
     from fastrotor import envs
 
@@ -156,9 +163,10 @@ TARGETS = {
     "Gains.triple_pole": lambda **kw: ct.Gains.triple_pole(**kw).to_dict(),
     "attitude_torque": lambda **kw: ct.attitude_torque("rel", V, **kw),
     "ClosedLoop.run": lambda q0, steps, **kw: fr.ClosedLoop(V, **kw).run(
-        q0, ct.Hover(), G, steps=steps, record_every=None).control_samples,
-    "ClosedLoop.run_batch": lambda q0, steps, **kw: [r.control_samples for r in fr.ClosedLoop(V).run_batch(
-        q0, ct.Hover(), [G, G], steps=steps, **kw)],
+        q0, ct.Hover(), G, steps=steps, record_every=summary_only(steps)).control_samples,
+    "ClosedLoop.run_batch": lambda q0, steps, record_every=None, **kw: [
+        r.control_samples for r in fr.ClosedLoop(V).run_batch(q0, ct.Hover(), [G, G], steps=steps,
+        record_every=summary_only(steps) if record_every is None else record_every, **kw)],
     "ControlSession.update": lambda q, steps=20: fr.ClosedLoop(V).session(np.zeros(12), ct.Hover(), G, steps=steps).update(q),
     "euler_from_rotation": lambda **kw: fr.kinematics.euler_from_rotation(**kw),
     "SampledTrajectory": lambda t=0.5, **kw: ct.reference_state(ct.SampledTrajectory(**kw), V, t=t),
