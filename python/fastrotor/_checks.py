@@ -34,6 +34,18 @@ def integer(name: str, value: Any, minimum: int | None = None) -> int:
     return value
 
 
+def seed(name: str, value: Any) -> int | None:
+    """``value`` when it is None or an int >= 0 of any size (what NumPy's ``SeedSequence`` and
+    Gymnasium's seeding take), else a ``TypeError`` / ``ValueError`` naming ``name``."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be None or an int >= 0, got {type(value).__name__} {value!r}")
+    if value < 0:
+        raise ValueError(f"{name} must be None or an int >= 0, got {number(value)}")
+    return int(value)
+
+
 def number(value: Any) -> str:
     """A number for a message, ``%.6g``-like: floats as ``%.6g``, integers of more than 12
     digits in scientific form (a 301-digit integer prints as ``1.000000e+300``)."""

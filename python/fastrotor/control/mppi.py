@@ -24,7 +24,6 @@ in ``J`` (``R`` on ``u - u_ref``), as in most quadrotor MPPI implementations.
 
 from __future__ import annotations
 
-import numbers
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -114,13 +113,7 @@ class MPPI:
             self._reset(seed)
 
     def _reset(self, seed: int | None) -> None:
-        if seed is not None:
-            # Any int >= 0 (NumPy's SeedSequence takes integers of any size).
-            if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
-                raise TypeError(f"seed must be None or an int >= 0, got {type(seed).__name__} {seed!r}")
-            if seed < 0:
-                raise ValueError(f"seed must be None or an int >= 0, got {_checks.number(seed)}")
-            seed = int(seed)
+        seed = _checks.seed("seed", seed)
         K, H, n = self.samples, self.horizon, self.n
         streams = min(self.NOISE_STREAMS, K)
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(streams)]

@@ -61,7 +61,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import _core
+from .. import _checks, _core
 from ..simulator import Simulator, VehicleBatch
 from ..vehicle import Vehicle
 
@@ -325,18 +325,6 @@ def _spaces(engine: _Engine) -> tuple[spaces.Box, spaces.Box]:
     return obs, act
 
 
-def _seed(seed: Any) -> int | None:
-    """``seed`` when it is None or an int >= 0 (what Gymnasium's seeding takes), else a
-    ``TypeError`` / ``ValueError`` naming it (not ``gymnasium.error.Error``)."""
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be None or an int >= 0, got {type(seed).__name__} {seed!r}")
-    if seed < 0:
-        raise ValueError(f"seed must be None or an int >= 0, got {seed}")
-    return int(seed)
-
-
 class _QuadVectorEnv(VectorEnv):
     """The vector environment of one task (see the module docs); autoreset in Gymnasium 1.x's
     next-step mode: the step after an episode ends resets that environment, ignores its
@@ -389,7 +377,7 @@ class _QuadVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         if isinstance(seed, list):
             raise ValueError("seed must be an int or None (one generator serves every environment)")
-        seed = _seed(seed)
+        seed = _checks.seed("seed", seed)
         with self._lock:
             if seed is not None:
                 self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seed)
@@ -457,7 +445,7 @@ class _QuadEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        seed = _seed(seed)
+        seed = _checks.seed("seed", seed)
         with self._lock:
             super().reset(seed=seed)
             self.engine.reset(np.ones(1, dtype=bool), self.np_random)
